@@ -1,0 +1,50 @@
+"""The `rig` command: dispatches to one module per subcommand and turns user errors into one
+line on stderr and exit status 2."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rigcore.errors import UserError
+
+SUBCOMMANDS = {
+    "sim": "daq.commands.sim",
+    "reprocess": "daq.commands.reprocess",
+    "inspect": "daq.commands.inspect",
+}
+"""Subcommand name -> module; the module is imported only to build the parser."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with status 2 and a one-line message (argparse's own convention)."""
+
+    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="rig", description="Bench software for the rotating-accelerometer IMU rig.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, module_name in SUBCOMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except UserError as exc:
+        print(f"rig {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"rig {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
