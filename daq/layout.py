@@ -1,0 +1,512 @@
+"""The one HDF5 log layout (docs/hdf5-layout.md): the only module that knows dataset names.
+
+Files are written in SWMR mode (libver 'latest'): every dataset is created before writing
+starts, rows are buffered and flushed at least every `flush_interval_s`, so a reader (or a file
+left by a killed writer) sees every row up to the last flush.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterator
+
+import h5py
+import numpy as np
+
+from rigcore.batch import SampleBatch
+from rigcore.errors import LogFormatError, UserError
+from rigcore.riginfo import RigInfo
+
+FORMAT_NAME = "rig-log"
+ESTIMATES_FORMAT_NAME = "rig-estimates"
+FORMAT_VERSION = 1
+
+EVENT_KIND_BYTES = 32
+EVENT_DETAIL_BYTES = 1024
+
+_SAMPLE_COLUMNS = {
+    # name: (trailing shape, dtype, unit, description)
+    "t": ((), "f8", "s", "device time of the sample, unwrapped"),
+    "accel": ((3,), "f8", "m/s^2", "accelerometer reading; columns = discs about X, Y, Z"),
+    "angle": ((3,), "f8", "rad", "encoder angle of each disc relative to the body, [0, 2 pi)"),
+    "disc_rate": ((3,), "f8", "rad/s", "measured signed disc rate relative to the body"),
+    "seq": ((), "i8", "1", "sample sequence number within its segment"),
+    "segment": ((), "i4", "1", "segment index: increments when the controller reboots"),
+}
+_TRUTH_COLUMNS = {
+    "accel": ((3,), "f8", "m/s^2", "body specific force at the body origin, body axes X, Y, Z"),
+    "omega": ((3,), "f8", "rad/s", "body angular rate, body axes X, Y, Z"),
+}
+_REFERENCE_COLUMNS = {
+    "fixed_accel": ((3,), "f8", "m/s^2", "the same accelerometers fixed along body X, Y, Z (strapdown)"),
+}
+_BATCH_COLUMNS = {
+    "host_time": ((), "f8", "s", "host clock (Unix time) when the batch arrived"),
+    "first_row": ((), "i8", "1", "row of /samples where the batch starts"),
+    "n_rows": ((), "i8", "1", "rows in the batch"),
+}
+_EVENT_COLUMNS = {
+    "t": ((), "f8", "s", "device time of the event (NaN if unknown)"),
+    "host_time": ((), "f8", "s", "host clock (Unix time) of the event"),
+    "kind": ((), f"S{EVENT_KIND_BYTES}", "", "event kind, e.g. speed_command, gap, fault, reboot"),
+    "detail": ((), f"S{EVENT_DETAIL_BYTES}", "", "JSON object with the event's details"),
+}
+_ESTIMATE_COLUMNS = {
+    "t": ((), "f8", "s", "time the estimate refers to"),
+    "accel": ((3,), "f8", "m/s^2", "estimated body specific force, body axes X, Y, Z; NaN if invalid"),
+    "omega": ((3,), "f8", "rad/s", "estimated body rate, body axes X, Y, Z; NaN if not estimated"),
+    "valid": ((), "u1", "1", "1 if the estimate is valid"),
+    "reason": ((), "u4", "1", "bit flags saying why an estimate is invalid (estimator.flags.Invalid)"),
+}
+
+
+def software_version() -> str:
+    try:
+        return metadata.version("rig-bench")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _json_attr(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, allow_nan=True)
+
+
+class _Table:
+    """A group of resizable datasets sharing one row count, appended through a row buffer."""
+
+    def __init__(self, group: h5py.Group, columns: dict, chunk_rows: int, compression: str | None):
+        self.group = group
+        self.columns = columns
+        self.n_rows = 0
+        kw = {"compression": "lzf", "shuffle": True} if compression == "lzf" else {}
+        if compression not in (None, "lzf"):
+            raise UserError(f"unknown compression {compression!r} (use 'lzf' or none)")
+        for name, (shape, dtype, unit, desc) in columns.items():
+            ds = group.create_dataset(
+                name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
+                chunks=(chunk_rows, *shape), **kw,
+            )
+            ds.attrs["units"] = unit
+            ds.attrs["description"] = desc
+        self._pending: list[dict[str, np.ndarray]] = []
+        self._pending_rows = 0
+
+    def append(self, rows: dict[str, np.ndarray]) -> None:
+        n = len(next(iter(rows.values())))
+        if n:
+            self._pending.append(rows)
+            self._pending_rows += n
+
+    def write_pending(self) -> None:
+        if not self._pending_rows:
+            return
+        start, stop = self.n_rows, self.n_rows + self._pending_rows
+        for name in self.columns:
+            data = np.concatenate([p[name] for p in self._pending])
+            ds = self.group[name]
+            ds.resize(stop, axis=0)
+            ds[start:stop] = data
+        self.n_rows = stop
+        self._pending.clear()
+        self._pending_rows = 0
+
+    def flush(self) -> None:
+        self.write_pending()
+        for name in self.columns:
+            self.group[name].flush()
+
+
+@dataclass(frozen=True)
+class LogContents:
+    """Which optional groups a log carries."""
+
+    truth: bool = False
+    reference: bool = False
+    estimate_methods: tuple[str, ...] = ()
+
+
+class LogWriter:
+    """Writes one log. Use as a context manager; `close()` marks the file complete.
+
+    With `overwrite`, an existing file is only replaced once the new one is complete (written
+    under a temporary name and renamed on close); without it an existing file is an error.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        source: str,
+        attrs: dict[str, Any],
+        contents: LogContents = LogContents(),
+        overwrite: bool = False,
+        chunk_rows: int = 16384,
+        compression: str | None = "lzf",
+        flush_interval_s: float = 0.25,
+    ):
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise UserError(f"{self.path}: file exists (use --overwrite to replace it)")
+        if self.path.is_dir():
+            raise UserError(f"{self.path}: is a directory")
+        self._write_path = (
+            self.path.with_name(f".{self.path.name}.partial-{os.getpid()}") if self.path.exists() else self.path
+        )
+        try:
+            self._file = h5py.File(self._write_path, "x", libver="latest")
+        except (OSError, FileExistsError) as exc:
+            raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
+        f = self._file
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["software_version"] = software_version()
+        f.attrs["source"] = source
+        f.attrs["created_unix_s"] = time.time()
+        f.attrs["complete"] = False
+        for key, value in attrs.items():
+            f.attrs[key] = _json_attr(value)
+        self._tables = {"samples": _Table(f.create_group("samples"), _SAMPLE_COLUMNS, chunk_rows, compression)}
+        self._tables["batches"] = _Table(f.create_group("batches"), _BATCH_COLUMNS, 1024, compression)
+        self._tables["events"] = _Table(f.create_group("events"), _EVENT_COLUMNS, 256, None)
+        if contents.truth:
+            g = f.create_group("truth")
+            self._tables["truth"] = _Table(g, _TRUTH_COLUMNS, chunk_rows, compression)
+            g["t"] = f["samples/t"]  # hard link: truth is given at the sample instants
+        if contents.reference:
+            self._tables["reference"] = _Table(f.create_group("reference"), _REFERENCE_COLUMNS, chunk_rows, compression)
+        for method in contents.estimate_methods:
+            g = f.require_group("estimates").create_group(method)
+            self._tables[f"estimates/{method}"] = _Table(g, _ESTIMATE_COLUMNS, 4096, compression)
+        f.swmr_mode = True
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        self._segment = 0
+        self.closed = False
+
+    # -- appending -------------------------------------------------------------------------
+    @property
+    def n_samples(self) -> int:
+        t = self._tables["samples"]
+        return t.n_rows + t._pending_rows
+
+    def new_segment(self) -> None:
+        """Rows appended from now on belong to the next segment (after a controller reboot)."""
+        self._segment += 1
+
+    def append(self, batch: SampleBatch) -> None:
+        n = len(batch)
+        if not n:
+            return
+        first = self.n_samples
+        self._tables["samples"].append({
+            "t": batch.t_s, "accel": batch.accel_m_s2, "angle": batch.angle_rad,
+            "disc_rate": batch.disc_rate_rad_s, "seq": batch.seq,
+            "segment": np.full(n, self._segment, dtype=np.int32),
+        })
+        self._tables["batches"].append({
+            "host_time": np.array([batch.host_time_s]), "first_row": np.array([first]), "n_rows": np.array([n]),
+        })
+        self._maybe_flush()
+
+    def append_truth(self, accel_m_s2: np.ndarray, omega_rad_s: np.ndarray) -> None:
+        self._tables["truth"].append({"accel": accel_m_s2, "omega": omega_rad_s})
+
+    def append_reference(self, fixed_accel_m_s2: np.ndarray) -> None:
+        self._tables["reference"].append({"fixed_accel": fixed_accel_m_s2})
+
+    def append_estimates(self, method: str, est) -> None:
+        """Append an `estimator.Estimates` to /estimates/<method>."""
+        self._tables[f"estimates/{method}"].append({
+            "t": est.t_s, "accel": est.accel_m_s2, "omega": est.omega_rad_s,
+            "valid": est.valid.astype(np.uint8), "reason": est.reason.astype(np.uint32),
+        })
+
+    def add_event(self, kind: str, t_s: float = float("nan"), host_time_s: float | None = None, **detail: Any) -> None:
+        """Record an event (speed command, fault, gap, reboot, ...) with JSON-able details."""
+        text = _json_attr(detail).encode()
+        if len(text) > EVENT_DETAIL_BYTES:
+            text = _json_attr({"truncated": text[: EVENT_DETAIL_BYTES - 64].decode(errors="ignore")}).encode()
+        self._tables["events"].append({
+            "t": np.array([t_s], dtype="f8"),
+            "host_time": np.array([time.time() if host_time_s is None else host_time_s]),
+            "kind": np.array([kind.encode()[:EVENT_KIND_BYTES]], dtype=f"S{EVENT_KIND_BYTES}"),
+            "detail": np.array([text], dtype=f"S{EVENT_DETAIL_BYTES}"),
+        })
+        self._maybe_flush()
+
+    def _maybe_flush(self) -> None:
+        if time.monotonic() - self._last_flush >= self._flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Make every appended row durable and visible to SWMR readers."""
+        for table in self._tables.values():
+            table.flush()
+        self._file.flush()
+        self._last_flush = time.monotonic()
+
+    # -- closing ---------------------------------------------------------------------------
+    def close(self, final_attrs: dict[str, Any] | None = None) -> None:
+        """Flush, mark complete with `final_attrs`, and move the file into place."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.flush()
+        finally:
+            self._file.close()
+        with h5py.File(self._write_path, "r+", libver="latest") as f:
+            for key, value in (final_attrs or {}).items():
+                f.attrs[key] = _json_attr(value)
+            f.attrs["complete"] = True
+            f.attrs["closed_unix_s"] = time.time()
+        if self._write_path != self.path:
+            os.replace(self._write_path, self.path)
+
+    def abort(self) -> None:
+        """Close without marking complete; a temporary file (overwrite case) is removed."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._file.close()
+        finally:
+            if self._write_path != self.path:
+                self._write_path.unlink(missing_ok=True)
+
+    def discard(self) -> None:
+        """Abort and delete the output: for errors that make the file worthless (e.g. a bad option)."""
+        self.abort()
+        self._write_path.unlink(missing_ok=True)
+
+    def __enter__(self) -> "LogWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _os_reason(exc: BaseException) -> str:
+    return getattr(exc, "strerror", None) or str(exc)
+
+
+# ---------------------------------------------------------------------------------------------
+class LogReader:
+    """Reads a log (complete, or left by a killed writer, or being written: opened as SWMR reader)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise LogFormatError(f"{self.path}: no such file")
+        try:
+            self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
+        except OSError:
+            try:
+                self._file = h5py.File(self.path, "r")
+            except OSError as exc:
+                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_os_reason(exc)})") from None
+        try:
+            self._validate()
+        except LogFormatError:
+            self._file.close()
+            raise
+        except Exception as exc:  # corrupt internals surface as assorted h5py errors
+            self._file.close()
+            raise LogFormatError(f"{self.path}: corrupt log ({exc})") from None
+
+    def _validate(self) -> None:
+        f = self._file
+        if f.attrs.get("format") != FORMAT_NAME:
+            raise LogFormatError(f"{self.path}: not a rig log (attribute 'format' is {f.attrs.get('format')!r})")
+        version = int(f.attrs.get("format_version", -1))
+        if version != FORMAT_VERSION:
+            raise LogFormatError(f"{self.path}: format_version {version} is not supported (this is {FORMAT_VERSION})")
+        for name, (shape, *_rest) in _SAMPLE_COLUMNS.items():
+            key = f"samples/{name}"
+            if key not in f or f[key].shape[1:] != shape:
+                raise LogFormatError(f"{self.path}: dataset /{key} missing or of the wrong shape")
+
+    # -- metadata --------------------------------------------------------------------------
+    def attr(self, key: str, default: Any = None) -> Any:
+        """A file attribute; JSON attributes are decoded."""
+        if key not in self._file.attrs:
+            return default
+        value = self._file.attrs[key]
+        if isinstance(value, bytes):
+            value = value.decode()
+        if isinstance(value, str) and key not in ("format", "source", "software_version"):
+            try:
+                return json.loads(value)
+            except json.JSONDecodeError:
+                raise LogFormatError(f"{self.path}: attribute {key!r} is not valid JSON") from None
+        return value.item() if isinstance(value, np.generic) else value
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return {k: self.attr(k) for k in self._file.attrs}
+
+    @property
+    def rig_info(self) -> RigInfo | None:
+        d = self.attr("rig")
+        if d is None:
+            return None
+        try:
+            return RigInfo.from_dict(d)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise LogFormatError(f"{self.path}: attribute 'rig' is not a valid rig description ({exc})") from None
+
+    @property
+    def complete(self) -> bool:
+        return bool(self._file.attrs.get("complete", False))
+
+    def refresh(self) -> None:
+        """See rows a live writer has flushed since the last look."""
+        for g in ("samples", "events", "batches", "truth", "reference"):
+            if g in self._file:
+                for ds in self._file[g].values():
+                    ds.refresh()
+        for g in self._file.get("estimates", {}).values():
+            for ds in g.values():
+                ds.refresh()
+
+    @property
+    def n_samples(self) -> int:
+        # a killed writer may leave columns of unequal length: only whole rows count
+        return min(self._file[f"samples/{c}"].shape[0] for c in _SAMPLE_COLUMNS)
+
+    @property
+    def has_truth(self) -> bool:
+        return "truth/accel" in self._file
+
+    @property
+    def has_reference(self) -> bool:
+        return "reference/fixed_accel" in self._file
+
+    # -- data ------------------------------------------------------------------------------
+    def iter_batches(self, chunk_rows: int = 65536, start: int = 0, stop: int | None = None,
+                     accel_from: str = "samples") -> Iterator[SampleBatch]:
+        """Samples in chunks of `chunk_rows` (bounded memory). `accel_from="reference"` puts the
+        fixed (strapdown) sensors' readings in the accel columns."""
+        if accel_from == "reference" and not self.has_reference:
+            raise LogFormatError(f"{self.path}: has no /reference/fixed_accel (only simulated runs carry it)")
+        stop = self.n_samples if stop is None else min(stop, self.n_samples)
+        s = self._file["samples"]
+        accel_ds = s["accel"] if accel_from == "samples" else self._file["reference/fixed_accel"]
+        for a in range(start, stop, chunk_rows):
+            b = min(a + chunk_rows, stop)
+            yield SampleBatch(s["t"][a:b], accel_ds[a:b], s["angle"][a:b], s["disc_rate"][a:b], s["seq"][a:b])
+
+    def column(self, name: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """One dataset by its path below the root, e.g. 'samples/t', 'truth/accel'."""
+        if name not in self._file:
+            raise LogFormatError(f"{self.path}: has no /{name}")
+        return self._file[name][start:stop]
+
+    def truth(self, start: int = 0, stop: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t_s, accel_m_s2, omega_rad_s) at the sample instants."""
+        if not self.has_truth:
+            raise LogFormatError(f"{self.path}: has no /truth (only simulated runs carry it)")
+        n = min(self.n_samples, self._file["truth/accel"].shape[0], self._file["truth/omega"].shape[0])
+        stop = n if stop is None else min(stop, n)
+        return (self._file["samples/t"][start:stop], self._file["truth/accel"][start:stop],
+                self._file["truth/omega"][start:stop])
+
+    def segments(self) -> np.ndarray:
+        return self._file["samples/segment"][: self.n_samples]
+
+    def events(self) -> list[dict[str, Any]]:
+        if "events/kind" not in self._file:
+            return []
+        g = self._file["events"]
+        n = min(g[c].shape[0] for c in _EVENT_COLUMNS)
+        out = []
+        for t, ht, kind, detail in zip(g["t"][:n], g["host_time"][:n], g["kind"][:n], g["detail"][:n]):
+            try:
+                d = json.loads(detail.decode())
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                d = {"unreadable": True}
+            out.append({"t_s": float(t), "host_time_s": float(ht), "kind": kind.decode(errors="replace"), **d})
+        return out
+
+    def estimate_methods(self) -> list[str]:
+        return list(self._file.get("estimates", {}).keys())
+
+    def estimates(self, method: str) -> dict[str, np.ndarray]:
+        key = f"estimates/{method}"
+        if key not in self._file:
+            raise LogFormatError(f"{self.path}: has no /{key}")
+        g = self._file[key]
+        n = min(g[c].shape[0] for c in g)
+        return {c: g[c][:n] for c in g}
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "LogReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class EstimatesWriter:
+    """A reprocessing output file: /estimates/<method>/... streamed in, no samples. The file
+    appears under its name only once complete (written under a temporary name, then renamed)."""
+
+    def __init__(self, path: str | os.PathLike, *, methods: list[str], attrs: dict[str, Any],
+                 overwrite: bool = False):
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise UserError(f"{self.path}: file exists (use --overwrite to replace it)")
+        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        try:
+            self._file = h5py.File(self._tmp, "w", libver="latest")
+        except OSError as exc:
+            raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
+        f = self._file
+        f.attrs["format"] = ESTIMATES_FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["software_version"] = software_version()
+        f.attrs["created_unix_s"] = time.time()
+        for key, value in attrs.items():
+            f.attrs[key] = _json_attr(value)
+        est = f.create_group("estimates")
+        self._tables = {m: _Table(est.create_group(m), _ESTIMATE_COLUMNS, 4096, "lzf") for m in methods}
+
+    def append(self, method: str, est) -> None:
+        self._tables[method].append({
+            "t": est.t_s, "accel": est.accel_m_s2, "omega": est.omega_rad_s,
+            "valid": est.valid.astype(np.uint8), "reason": est.reason.astype(np.uint32),
+        })
+        if self._tables[method]._pending_rows >= 4096:
+            self._tables[method].write_pending()
+
+    def close(self) -> None:
+        try:
+            for table in self._tables.values():
+                table.write_pending()
+            self._file.close()
+            os.replace(self._tmp, self.path)
+        except OSError as exc:
+            self._tmp.unlink(missing_ok=True)
+            raise UserError(f"{self.path}: cannot write ({_os_reason(exc)})") from None
+
+    def abort(self) -> None:
+        self._file.close()
+        self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> "EstimatesWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
