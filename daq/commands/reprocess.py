@@ -1,0 +1,112 @@
+"""`rig reprocess`: run estimators over recorded logs in chunks, into new estimate files."""
+from __future__ import annotations
+
+import argparse
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from tqdm import tqdm
+
+from daq.layout import EstimatesWriter, LogReader
+from estimator import make_estimator, method_names
+from rigcore.errors import UserError
+
+HELP = "run estimators over recorded logs; writes one estimates file per input"
+
+CHUNK_ROWS = 65536
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("inputs", nargs="+", type=Path, metavar="RUN.h5", help="input logs (never modified)")
+    p.add_argument("--method", action="append", choices=method_names(), metavar="M",
+                   help=f"estimator, repeatable: {', '.join(method_names())} (default quarter-turn)")
+    p.add_argument("--window-turns", type=int, metavar="K", help="window length in whole disc turns")
+    p.add_argument("--rate", type=float, metavar="HZ", help="output rate of windowed methods")
+    p.add_argument("-o", "--output", type=Path,
+                   help="output file (one input) or existing directory (several); default RUN.est.h5 beside each input")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="inputs processed in parallel")
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _params(args: argparse.Namespace) -> dict:
+    params = {}
+    if args.window_turns is not None:
+        if args.window_turns < 1:
+            raise UserError("--window-turns must be at least 1")
+        params["window_turns"] = args.window_turns
+    if args.rate is not None:
+        if not args.rate > 0:
+            raise UserError("--rate must be positive")
+        params["rate_hz"] = args.rate
+    return params
+
+
+def _outputs(args: argparse.Namespace) -> list[Path]:
+    if args.output is None:
+        return [p.with_name(p.stem + ".est.h5") for p in args.inputs]
+    if len(args.inputs) == 1 and not args.output.is_dir():
+        return [args.output]
+    if not args.output.is_dir():
+        raise UserError(f"{args.output}: with several inputs, -o must be an existing directory")
+    return [args.output / (p.stem + ".est.h5") for p in args.inputs]
+
+
+def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
+                   overwrite: bool = False, progress: bool = True) -> dict[str, int]:
+    """Stream `src` through each method into `dst`; returns estimates written per method."""
+    counts = {m: 0 for m in methods}
+    with LogReader(src) as log:
+        rig = log.rig_info
+        if rig is None:
+            raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
+        estimators = {m: make_estimator(m, rig, **params) for m in methods}
+        attrs = {"input": str(src), "methods": methods, "parameters": params, "rig": rig.to_dict()}
+        sources = {"reference" if m == "strapdown" else "samples" for m in methods}
+        streams = {src_name: log.iter_batches(CHUNK_ROWS, accel_from=src_name) for src_name in sources}
+        with EstimatesWriter(dst, methods=methods, attrs=attrs, overwrite=overwrite) as out, \
+                tqdm(total=log.n_samples, unit="samples", unit_scale=True,
+                     disable=None if progress else True, desc=src.name, leave=False) as bar:
+            for chunk in zip(*streams.values()):
+                batches = dict(zip(streams, chunk))
+                for method, est in estimators.items():
+                    e = est.update(batches["reference" if method == "strapdown" else "samples"])
+                    out.append(method, e)
+                    counts[method] += len(e.t_s)
+                bar.update(len(chunk[0]))
+            for method, est in estimators.items():
+                e = est.finish()
+                out.append(method, e)
+                counts[method] += len(e.t_s)
+    return counts
+
+
+def _job(item: tuple) -> tuple[Path, dict[str, int]]:
+    src, dst, methods, params, overwrite, progress = item
+    return dst, reprocess_file(src, dst, methods, params, overwrite=overwrite, progress=progress)
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = list(dict.fromkeys(args.method or ["quarter-turn"]))
+    params = _params(args)
+    outputs = _outputs(args)
+    for src, dst in zip(args.inputs, outputs):
+        if not src.is_file():
+            raise UserError(f"{src}: no such file")
+        if dst.exists() and not args.overwrite:
+            raise UserError(f"{dst}: file exists (use --overwrite to replace it)")
+        if dst.resolve() == src.resolve():
+            raise UserError(f"{dst}: the output would replace the input")
+    items = [(s, d, methods, params, args.overwrite, not args.quiet) for s, d in zip(args.inputs, outputs)]
+    if args.jobs < 1:
+        raise UserError("-j must be at least 1")
+    if args.jobs == 1 or len(items) == 1:
+        results = map(_job, items)
+    else:
+        pool = ProcessPoolExecutor(max_workers=min(args.jobs, len(items), os.cpu_count() or 1))
+        results = pool.map(_job, items)
+    for dst, counts in results:
+        summary = ", ".join(f"{m}: {n} estimates" for m, n in counts.items())
+        print(f"{dst}: {summary}")
+    return 0
