@@ -1,0 +1,41 @@
+"""The rig wire protocol (docs/protocol.md): serial framing, messages, scaling and the CAN mapping.
+
+Both ends (host drivers and the emulated firmware) use this package and nothing else to speak
+to each other.
+"""
+from .can_map import CAN_BITRATE, CanDecoder, CanId, encode_can, load_dbc
+from .framing import Frame, FrameDecoder, decode_frame, encode
+from .messages import (
+    COMMANDS,
+    N_DISCS,
+    PROTOCOL_VERSION,
+    ROW_DTYPE,
+    Ack,
+    ErrorCode,
+    Fault,
+    Heartbeat,
+    Hello,
+    Info,
+    Message,
+    MsgType,
+    Nak,
+    Samples,
+    SetSpeed,
+    StartStream,
+    State,
+    Status,
+    StopStream,
+    error_meaning,
+    fault_names,
+)
+from .scaling import accel_to_counts, angle_to_counts, counts_to_accel, counts_to_angle, time_to_us
+
+__all__ = [
+    "CAN_BITRATE", "CanDecoder", "CanId", "encode_can", "load_dbc",
+    "Frame", "FrameDecoder", "decode_frame", "encode",
+    "COMMANDS", "N_DISCS", "PROTOCOL_VERSION", "ROW_DTYPE",
+    "Ack", "ErrorCode", "Fault", "Heartbeat", "Hello", "Info", "Message", "MsgType", "Nak",
+    "Samples", "SetSpeed", "StartStream", "State", "Status", "StopStream",
+    "error_meaning", "fault_names",
+    "accel_to_counts", "angle_to_counts", "counts_to_accel", "counts_to_angle", "time_to_us",
+]
