@@ -1,0 +1,228 @@
+"""Typed, frozen description of a simulated run (a scene): rig, discs, sensors, motion.
+
+`load_scene` (scene_loader.py) builds these from TOML; everything downstream reads only these.
+Per-disc tuples are ordered like every (N, 3) array: the discs about body X, Y, Z.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Union
+
+import numpy as np
+
+from rigcore.errors import SceneError
+
+Vec3 = tuple[float, float, float]
+
+QUARTER_TURN = "quarter-turn"
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """What the rig is and reports about itself (nominal values), plus rig-wide settings."""
+
+    serial_number: str = "SIM-0001"
+    sampling: Union[float, str] = 4000.0
+    """Output data rate in samples/s, or "quarter-turn" (triggered by the disc about X)."""
+    disc_rates_rad_s: Vec3 = (100.0, 100.0, 100.0)
+    """Initial target spin rate of each disc relative to the body (signed)."""
+    radius_m: Vec3 = (0.005, 0.005, 0.005)
+    """Nominal sensor radius of each disc (reported by rig_info)."""
+    centre_m: tuple[Vec3, Vec3, Vec3] = ((0.0, 0.0, 0.0),) * 3
+    """Nominal disc centre positions in the body frame (reported by rig_info)."""
+    encoder_offset_rad: Vec3 = (0.0, 0.0, 0.0)
+    """Nominal angle from encoder zero to the sensitive axis (the firmware corrects by it)."""
+    encoder_cpr: int = 65536
+    encoder_quantise: bool = False
+    accel_lsb_m_s2: float = 1e-6
+    accel_full_scale_m_s2: float = 8 * 9.80665
+    max_rate_rad_s: float = 200.0
+    spin_up_tau_s: float = 0.0
+    spin_reversal_period_s: float = 0.0
+    start_from_rest: bool = False
+
+    @property
+    def quarter_turn(self) -> bool:
+        return self.sampling == QUARTER_TURN
+
+    @property
+    def odr_hz(self) -> float:
+        """Samples per second, or 0 for quarter-turn sampling."""
+        return 0.0 if self.quarter_turn else float(self.sampling)
+
+
+@dataclass(frozen=True)
+class DiscConfig:
+    """The TRUE properties of one disc (they may differ from the rig's nominal ones)."""
+
+    radius_m: float = 0.005
+    centre_m: Vec3 = (0.0, 0.0, 0.0)
+    encoder_offset_rad: float = 0.0
+    initial_angle_rad: float = 0.0
+    spin_up_tau_s: float = 0.0
+    ripple_fraction: float = 0.0
+    ripple_freq_hz: float = 0.0
+    """Frequency of the speed ripple; 0 means once per revolution."""
+    ripple_phase_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Error model of one accelerometer (also used for its fixed strapdown twin). All off by default."""
+
+    bias_m_s2: float = 0.0
+    drift_m_s3: float = 0.0
+    bias_walk_m_s2_rts: float = 0.0
+    """Bias random walk: the bias changes by N(0, (this)^2 * dt) over dt seconds."""
+    noise_var_m2_s4: float = 0.0
+    """White-noise variance per sample (resolved from noise_density_m_s2_rthz if that was given)."""
+    noise_density_m_s2_rthz: float = 0.0
+    scale_error: float = 0.0
+    cross_tangential: float = 0.0
+    cross_normal: float = 0.0
+    lsb_m_s2: float = 0.0
+    full_scale_m_s2: float = 0.0
+    jitter_s: float = 0.0
+    temp_coeff_m_s2_degc: float = 0.0
+
+
+@dataclass(frozen=True)
+class TemperatureConfig:
+    """Sensor temperature: linear ramp from start to end over ramp_s, then held."""
+
+    start_degc: float = 25.0
+    end_degc: float = 25.0
+    ramp_s: float = 0.0
+
+    def at(self, t_s):
+        """Temperature (degC) at time(s) t_s."""
+        if self.ramp_s <= 0.0:
+            return np.full_like(np.asarray(t_s, dtype=float), self.start_degc)
+        frac = np.clip(np.asarray(t_s, dtype=float) / self.ramp_s, 0.0, 1.0)
+        return self.start_degc + (self.end_degc - self.start_degc) * frac
+
+
+@dataclass(frozen=True)
+class StaticMotion:
+    """Body at rest at a fixed attitude (ZYX Euler angles, body FLU, world Z up)."""
+
+    kind: str = "static"
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ConstantMotion:
+    """Constant body specific force and body rate (a kinematic test input)."""
+
+    kind: str = "constant"
+    accel_m_s2: Vec3 = (0.0, 0.0, 9.80665)
+    omega_rad_s: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SinesMotion:
+    """Per-axis offset + sinusoid for the body specific force and the body rate."""
+
+    kind: str = "sines"
+    accel_offset_m_s2: Vec3 = (0.0, 0.0, 9.80665)
+    accel_amp_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    accel_freq_hz: Vec3 = (0.0, 0.0, 0.0)
+    accel_phase_rad: Vec3 = (0.0, 0.0, 0.0)
+    omega_offset_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    omega_amp_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    omega_freq_hz: Vec3 = (0.0, 0.0, 0.0)
+    omega_phase_rad: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class QuadcopterMotion:
+    """A smooth flight: attitude and world acceleration as random sums of sinusoids."""
+
+    kind: str = "quadcopter"
+    intensity: float = 1.0
+    """Scales every amplitude below."""
+    path_freq_hz: float = 0.5
+    """Highest frequency of the smooth path (attitude and acceleration)."""
+    gust_freq_hz: float = 4.0
+    """Highest frequency of the gust content."""
+    tilt_rad: float = 0.3
+    yaw_rad: float = 1.0
+    accel_m_s2: float = 2.0
+    vertical_accel_m_s2: float = 1.0
+    gust_m_s2: float = 1.0
+    gust_tilt_rad: float = 0.04
+    components: int = 4
+    gust_components: int = 3
+
+
+@dataclass(frozen=True)
+class ReplayMotion:
+    """A logged IMU record (specific force and rate) replayed through a smooth interpolant."""
+
+    kind: str = "replay"
+    file: str = ""
+    """As written in the scene (relative to the scene file's folder)."""
+    path: str = ""
+    """The resolved file path."""
+    axes: str = "FLU"
+    start_s: float = 0.0
+    """Scene t=0 is this many seconds after the file's first sample."""
+    span_s: float = 0.0
+    """Time covered by the file after start_s."""
+
+
+MotionConfig = Union[StaticMotion, ConstantMotion, SinesMotion, QuadcopterMotion, ReplayMotion]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One simulated run: duration, seed, rig, per-disc truth, sensor errors, motion."""
+
+    path: str
+    duration_s: float
+    seed: int
+    rig: RigConfig
+    motion: MotionConfig
+    discs: tuple[DiscConfig, DiscConfig, DiscConfig]
+    sensors: tuple[SensorConfig, SensorConfig, SensorConfig]
+    temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
+    description: str = ""
+
+    def to_dict(self) -> dict:
+        """JSON-able content (tuples become lists), e.g. for HDF5 attributes."""
+        return _jsonable(dataclasses.asdict(self))
+
+    def with_overrides(self, duration_s: float | None = None, seed: int | None = None) -> "Scene":
+        """The same scene with a different duration and/or seed (None keeps the scene's)."""
+        new = self
+        if duration_s is not None:
+            duration_s = float(duration_s)
+            if not duration_s > 0.0:
+                raise SceneError(f"{self.path}: duration_s: must be > 0, got {duration_s:g}")
+            check_replay_span(self.path, self.motion, duration_s)
+            new = dataclasses.replace(new, duration_s=duration_s)
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise SceneError(f"{self.path}: seed: expected a non-negative integer, got {seed!r}")
+            new = dataclasses.replace(new, seed=seed)
+        return new
+
+
+def check_replay_span(path: str, motion: MotionConfig, duration_s: float) -> None:
+    """A replay cannot run past the end of its file."""
+    if isinstance(motion, ReplayMotion) and duration_s > motion.span_s + 1e-9:
+        raise SceneError(
+            f"{path}: [motion] file: {motion.file} covers {motion.span_s:g} s after start_s, "
+            f"shorter than duration_s = {duration_s:g}"
+        )
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v

@@ -1,0 +1,21 @@
+"""The motion source a scene's [motion] table describes."""
+from __future__ import annotations
+
+from .motion import ConstantMotionSource, Motion, QuadcopterMotionSource, SinesMotionSource, static_motion
+from .replay import ReplayMotionSource
+from .scene import ConstantMotion, MotionConfig, QuadcopterMotion, ReplayMotion, SinesMotion, StaticMotion
+
+
+def make_motion(cfg: MotionConfig, seed: int) -> Motion:
+    """Build the source; seeded sources (quadcopter) draw their shape from the scene's seed."""
+    if isinstance(cfg, StaticMotion):
+        return static_motion(cfg)
+    if isinstance(cfg, ConstantMotion):
+        return ConstantMotionSource(cfg.accel_m_s2, cfg.omega_rad_s)
+    if isinstance(cfg, SinesMotion):
+        return SinesMotionSource(cfg)
+    if isinstance(cfg, QuadcopterMotion):
+        return QuadcopterMotionSource(cfg, seed)
+    if isinstance(cfg, ReplayMotion):
+        return ReplayMotionSource(cfg)
+    raise TypeError(f"unknown motion config {cfg!r}")
