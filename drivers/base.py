@@ -1,0 +1,401 @@
+"""The `Rig` interface: the protocol logic every backend shares. A backend only moves frames.
+
+Like python-can's BusABC: the base class does the commands, the reply matching, the heartbeat,
+the sample stream and the bookkeeping; `SerialRig` and `CanRig` implement `_send`, `_receive`
+and `_close_transport`.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+from drivers.protocol import (
+    PROTOCOL_VERSION,
+    Ack,
+    Frame,
+    Heartbeat,
+    Hello,
+    Info,
+    Message,
+    Nak,
+    Samples,
+    SetSpeed,
+    StartStream,
+    State,
+    Status,
+    StopStream,
+    fault_names,
+)
+from drivers.stream import SampleAssembler
+from rigcore.batch import SampleBatch
+from rigcore.errors import LinkError, RigRefused
+from rigcore.riginfo import RigInfo
+
+HEARTBEAT_PERIOD_S = 0.1
+"""The rig's watchdog trips after 500 ms without a host frame; the host sends one every 100 ms."""
+
+
+@dataclass(frozen=True)
+class RigEvent:
+    """Something a session should log: `kind` is one of gap, duplicate, reboot, decoder_error,
+    fault, retry, link_lost, close_failed."""
+
+    host_time_s: float
+    kind: str
+    detail: str
+
+
+@dataclass
+class RigStats:
+    """Counters since the rig was opened (a snapshot: `Rig.stats` makes a new one)."""
+
+    rows: int = 0
+    """Rows delivered in batches."""
+    batches: int = 0
+    gaps: int = 0
+    lost_rows: int = 0
+    duplicate_rows: int = 0
+    """Repeated rows dropped."""
+    reboots: int = 0
+    retries: int = 0
+    heartbeats_sent: int = 0
+    status_received: int = 0
+    stray_replies: int = 0
+    """Replies that matched no outstanding command (late ones after a retry)."""
+    link: dict[str, int] = field(default_factory=dict)
+    """The backend decoder's counters (e.g. frames_ok, crc_errors, cobs_errors, unknown_types)."""
+
+
+_END = object()
+"""Queued after the last batch of a stream."""
+
+
+class Rig(ABC):
+    """A rig controller behind some link. Thread-safe for one consumer of `batches()`.
+
+    `reply_timeout_s`: how long to wait for each reply; `retries`: how often a command is sent
+    again (same seq; every command is idempotent) before LinkError; `heartbeat_period_s`: None
+    turns the heartbeat thread off (then the caller must send `heartbeat()` itself)."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        reply_timeout_s: float = 1.0,
+        retries: int = 1,
+        heartbeat_period_s: float | None = HEARTBEAT_PERIOD_S,
+    ) -> None:
+        self.name = name
+        self.reply_timeout_s = reply_timeout_s
+        self.retries = retries
+        self.heartbeat_period_s = heartbeat_period_s
+        self.info: RigInfo | None = None
+        self.last_status: Status | None = None
+        self.events: list[RigEvent] = []
+        self._events_taken = 0
+        self._stats = RigStats()
+        self._seq = 0
+        self._send_lock = threading.Lock()
+        self._command_lock = threading.Lock()
+        self._events_lock = threading.Lock()
+        self._replies: queue.Queue = queue.Queue()
+        self._batches: queue.Queue = queue.Queue()
+        self._assembler: SampleAssembler | None = None
+        self._streaming = False
+        self._closing = threading.Event()
+        self._closed = False
+        self._link_error: LinkError | None = None
+        self._last_link_counters: dict[str, int] = {}
+        self._reader: threading.Thread | None = None
+        self._heartbeat: threading.Thread | None = None
+
+    # --- what a backend implements ------------------------------------------------------------
+
+    @abstractmethod
+    def _send(self, msg: Message, seq: int) -> None:
+        """Put one message on the link; raise LinkError if the link is gone."""
+
+    @abstractmethod
+    def _receive(self) -> list[Frame]:
+        """Frames received since the last call, waiting at most a few tens of ms for some.
+
+        Raise LinkError when the link is lost (the reader thread then ends)."""
+
+    @abstractmethod
+    def _close_transport(self) -> None:
+        """Release the port or bus; make a blocked `_receive` return or raise soon."""
+
+    def _link_counters(self) -> dict[str, int]:
+        """The decoder's counters (frames_ok and error counts)."""
+        return {}
+
+    def _configure(self, info: RigInfo) -> None:
+        """Hook: adapt the backend to the rig's properties after identify()."""
+
+    # --- lifecycle ----------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        """Backends call this once the link is open: starts the reader thread."""
+        self._reader = threading.Thread(target=self._read_loop, name=f"rig-reader {self.name}", daemon=True)
+        self._reader.start()
+
+    def __enter__(self) -> "Rig":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Command every disc to 0 rad/s, stop the stream, release the link. Idempotent; never raises
+        for a link that is already gone (recorded as a close_failed event)."""
+        if self._closed:
+            return
+        self._closed = True
+        for msg in (SetSpeed((0.0, 0.0, 0.0)), StopStream()):
+            if self._link_error is not None:
+                break
+            try:
+                self._command(msg, Ack)
+            except (LinkError, RigRefused) as exc:
+                self._event("close_failed", f"{type(msg).__name__}: {exc}")
+        self._streaming = False
+        self._batches.put(_END)
+        self._closing.set()
+        if self._heartbeat is not None:
+            self._heartbeat.join()
+        self._close_transport()
+        if self._reader is not None:
+            self._reader.join()
+
+    # --- commands -----------------------------------------------------------------------------
+
+    def identify(self) -> RigInfo:
+        """HELLO -> INFO: what the rig says about itself. Clears the rig's latched faults and
+        starts the heartbeat."""
+        reply = self._command(Hello(PROTOCOL_VERSION), Info)
+        info = reply.rig
+        if info.protocol_version != PROTOCOL_VERSION:
+            raise RigRefused(
+                f"{self.name}: rig speaks protocol version {info.protocol_version}, this host {PROTOCOL_VERSION}"
+            )
+        self.info = info
+        self._assembler = SampleAssembler(info)
+        self._configure(info)
+        self._start_heartbeat()
+        return info
+
+    def set_speeds(self, rates_rad_s) -> None:
+        """Target signed spin rate of each disc (X, Y, Z), rad/s. A rate beyond the rig's
+        `max_rate_rad_s` raises RigRefused before anything is sent."""
+        rates = tuple(float(r) for r in rates_rad_s)
+        if len(rates) != 3:
+            raise RigRefused(f"set_speeds needs 3 rates (discs X, Y, Z), got {len(rates)}")
+        info = self.info or self.identify()
+        for axis, r in zip("XYZ", rates):
+            if not math.isfinite(r) or abs(r) > info.max_rate_rad_s:
+                raise RigRefused(
+                    f"speed {r} rad/s for disc {axis} is beyond the rig's limit of {info.max_rate_rad_s} rad/s"
+                )
+        self._command(SetSpeed(rates), Ack)
+
+    def start_stream(self) -> None:
+        """START_STREAM; `batches()` then yields the rows."""
+        if self.info is None:
+            self.identify()
+        self._assembler.new_segment()
+        self._streaming = True
+        try:
+            self._command(StartStream(), Ack)
+        except BaseException:
+            self._streaming = False
+            raise
+
+    def stop_stream(self) -> None:
+        """STOP_STREAM; `batches()` ends after the rows received before the rig's ACK."""
+        self._command(StopStream(), Ack)
+        self._end_stream()
+
+    def heartbeat(self) -> None:
+        """Send one HEARTBEAT (the rig replies STATUS, kept in `last_status`)."""
+        self._transmit(Heartbeat())
+        self._stats.heartbeats_sent += 1
+
+    # --- the stream ---------------------------------------------------------------------------
+
+    def batches(self, idle_timeout_s: float = 2.0) -> Iterator[SampleBatch]:
+        """Sample batches as they arrive, device time unwrapped, repeated rows dropped. Ends when
+        the stream stops (stop_stream, close, or a rig fault: see `events`); LinkError when the
+        link is lost or no rows come for `idle_timeout_s` while streaming."""
+        while True:
+            try:
+                item = self._batches.get(timeout=idle_timeout_s)
+            except queue.Empty:
+                if not self._streaming:
+                    return
+                raise LinkError(f"{self.name}: no samples for {idle_timeout_s} s while streaming") from None
+            if item is _END:
+                if self._link_error is not None:
+                    raise self._link_error
+                return
+            yield item
+
+    @property
+    def stats(self) -> RigStats:
+        """A snapshot of the counters."""
+        s = RigStats(**{k: v for k, v in vars(self._stats).items() if k != "link"})
+        s.link = self._link_counters()
+        return s
+
+    def take_events(self) -> list[RigEvent]:
+        """The events recorded since the last call (they stay in `events` too)."""
+        with self._events_lock:
+            new = self.events[self._events_taken :]
+            self._events_taken = len(self.events)
+        return new
+
+    # --- internals ----------------------------------------------------------------------------
+
+    def _event(self, kind: str, detail: str) -> None:
+        with self._events_lock:
+            self.events.append(RigEvent(time.time(), kind, detail))
+
+    def _transmit(self, msg: Message) -> int:
+        """Send with the next sequence number; returns it."""
+        if self._link_error is not None:
+            raise self._link_error
+        with self._send_lock:
+            seq = self._next_seq()
+            self._send(msg, seq)
+        return seq
+
+    def _next_seq(self) -> int:
+        seq = self._seq
+        self._seq = (seq + 1) & 0xFFFF
+        return seq
+
+    def _command(self, msg: Message, reply_type: type):
+        """Send a command and wait for its reply (matched by ack_seq); NAK -> RigRefused."""
+        with self._command_lock:
+            while True:  # replies to earlier commands that timed out are stale now
+                try:
+                    self._replies.get_nowait()
+                    self._stats.stray_replies += 1
+                except queue.Empty:
+                    break
+            with self._send_lock:
+                seq = self._next_seq()
+            for attempt in range(self.retries + 1):
+                if self._link_error is not None:
+                    raise self._link_error
+                if attempt:
+                    self._stats.retries += 1
+                    self._event("retry", f"{msg.TYPE.name} seq {seq}: no reply within {self.reply_timeout_s} s")
+                with self._send_lock:
+                    self._send(msg, seq)
+                reply = self._await_reply(seq)
+                if reply is None:
+                    continue
+                if isinstance(reply, Nak):
+                    raise RigRefused(f"{self.name}: rig refused {msg.TYPE.name}: {reply.meaning()}")
+                if not isinstance(reply, reply_type):
+                    raise LinkError(f"{self.name}: {msg.TYPE.name} answered with {reply.TYPE.name}")
+                return reply
+            raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s")
+
+    def _await_reply(self, seq: int):
+        deadline = time.monotonic() + self.reply_timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                reply = self._replies.get(timeout=left)
+            except queue.Empty:
+                return None
+            if reply is _END:
+                raise self._link_error
+            if reply.ack_seq == seq:
+                return reply
+            self._stats.stray_replies += 1
+        return None
+
+    def _end_stream(self) -> None:
+        if self._streaming:
+            self._streaming = False
+            self._batches.put(_END)
+
+    def _start_heartbeat(self) -> None:
+        if self.heartbeat_period_s is None or self._heartbeat is not None:
+            return
+        self._heartbeat = threading.Thread(target=self._heartbeat_loop, name=f"rig-heartbeat {self.name}", daemon=True)
+        self._heartbeat.start()
+
+    def _heartbeat_loop(self) -> None:
+        while not self._closing.wait(self.heartbeat_period_s):
+            try:
+                self.heartbeat()
+            except LinkError:
+                return
+
+    def _read_loop(self) -> None:
+        while not self._closing.is_set():
+            try:
+                frames = self._receive()
+            except LinkError as exc:
+                if not self._closing.is_set():
+                    self._link_error = exc
+                    self._event("link_lost", str(exc))
+                    self._replies.put(_END)
+                    self._batches.put(_END)
+                return
+            self._check_link_counters()
+            for frame in frames:
+                self._dispatch(frame.msg)
+
+    def _dispatch(self, msg: Message) -> None:
+        if isinstance(msg, Samples):
+            self._on_samples(msg)
+        elif isinstance(msg, (Ack, Nak, Info)):
+            self._replies.put(msg)
+        elif isinstance(msg, Status):
+            self._on_status(msg)
+        # host-to-rig messages echoed back by a link are ignored
+
+    def _on_samples(self, msg: Samples) -> None:
+        if self._assembler is None or not self._streaming:
+            return
+        batch, anomalies = self._assembler.push(msg, time.time())
+        s = self._stats
+        for a in anomalies:
+            if a.kind == "gap":
+                s.gaps += 1
+                s.lost_rows += a.rows
+            elif a.kind == "duplicate":
+                s.duplicate_rows += a.rows
+            elif a.kind == "reboot":
+                s.reboots += 1
+            self._event(a.kind, a.detail)
+        if batch is not None:
+            s.rows += len(batch)
+            s.batches += 1
+            self._batches.put(batch)
+
+    def _on_status(self, msg: Status) -> None:
+        prev = self.last_status
+        self.last_status = msg
+        self._stats.status_received += 1
+        new_faults = msg.fault_flags & ~(prev.fault_flags if prev else 0)
+        if new_faults:
+            self._event("fault", f"{fault_names(new_faults)}: {msg.reason}" if msg.reason else fault_names(new_faults))
+        if msg.state == State.FAULT and self._streaming:
+            self._end_stream()
+
+    def _check_link_counters(self) -> None:
+        counters = self._link_counters()
+        grown = {k: v - self._last_link_counters.get(k, 0) for k, v in counters.items()
+                 if k not in ("frames_ok", "bytes_in") and v > self._last_link_counters.get(k, 0)}
+        self._last_link_counters = counters
+        if grown:
+            self._event("decoder_error", ", ".join(f"{k} +{v}" for k, v in sorted(grown.items())))

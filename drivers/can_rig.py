@@ -1,0 +1,103 @@
+"""`Rig` over any python-can interface (`virtual`, `slcan`, `socketcan`, ...), classic CAN."""
+from __future__ import annotations
+
+import math
+
+import can
+
+from drivers.base import Rig
+from drivers.protocol import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
+from drivers.protocol.can_map import RATE_MAX_RAD_S
+from drivers.serial_rig import one_line
+from rigcore.errors import LinkError, RigRefused
+from rigcore.riginfo import RigInfo
+
+RECV_TIMEOUT_S = 0.02
+"""A bus quiet for this long flushes the rows held for reassembly."""
+MAX_DRAIN = 4096
+RIG_TO_HOST_FILTERS = [
+    {"can_id": 0x020, "can_mask": 0x7FC, "extended": False},  # ACK, NAK, STATUS, INFO_SEG
+    {"can_id": 0x100, "can_mask": 0x7FC, "extended": False},  # ROW_TIME, DISC_X/Y/Z
+]
+
+
+class CanRig(Rig):
+    """The protocol's CAN mapping over `can.Bus(interface=..., channel=..., bitrate=...)`.
+
+    Extra keyword arguments go to `can.Bus` (e.g. `sleep_after_open=0` for slcan, whose default
+    waits 2 s after opening). Only the rig-to-host ids are received (bus filters)."""
+
+    def __init__(
+        self,
+        interface: str,
+        channel: str,
+        *,
+        bitrate: int = CAN_BITRATE,
+        reply_timeout_s: float = 1.0,
+        retries: int = 1,
+        heartbeat_period_s: float | None = 0.1,
+        **bus_kwargs,
+    ) -> None:
+        super().__init__(
+            f"can:{interface}:{channel}",
+            reply_timeout_s=reply_timeout_s,
+            retries=retries,
+            heartbeat_period_s=heartbeat_period_s,
+        )
+        self._decoder = CanDecoder()
+        try:
+            self._bus = can.Bus(
+                interface=interface, channel=channel, bitrate=bitrate, can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs
+            )
+        except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
+            raise LinkError(f"{self.name}: cannot open: {one_line(exc)}") from None
+        self._start()
+
+    def _configure(self, info: RigInfo) -> None:
+        """About 10 ms of rows per batch, as on the serial link."""
+        self._decoder.batch_rows = max(1, min(1024, math.ceil(info.odr_hz / 100)))
+
+    def set_speeds(self, rates_rad_s) -> None:
+        """As `Rig.set_speeds`, also refusing rates the CAN mapping cannot carry (+-327.67 rad/s)."""
+        rates = tuple(float(r) for r in rates_rad_s)
+        if any(abs(r) > RATE_MAX_RAD_S for r in rates if math.isfinite(r)):
+            raise RigRefused(f"{self.name}: CAN carries at most +-{RATE_MAX_RAD_S} rad/s per disc")
+        super().set_speeds(rates)
+
+    def _send(self, msg: Message, seq: int) -> None:
+        try:
+            for cid, data in encode_can(msg, seq):
+                self._bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False), timeout=0.2)
+        except (can.CanError, OSError) as exc:
+            raise LinkError(f"{self.name}: send failed: {one_line(exc)}") from None
+
+    def _receive(self) -> list[Frame]:
+        try:
+            msg = self._bus.recv(timeout=RECV_TIMEOUT_S)
+            if msg is None:
+                return self._decoder.flush()
+            out: list[Frame] = []
+            for _ in range(MAX_DRAIN):
+                if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id):
+                    out += self._decoder.feed(msg.arbitration_id, msg.data)
+                msg = self._bus.recv(timeout=0)
+                if msg is None:
+                    break
+            return out
+        except (can.CanError, OSError, ValueError, AttributeError) as exc:
+            raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None
+
+    def _close_transport(self) -> None:
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
+        self._bus.shutdown()
+
+    def _link_counters(self) -> dict[str, int]:
+        d = self._decoder
+        return {
+            "frames_ok": d.frames_ok,
+            "unknown_types": d.unknown_types,
+            "bad_payloads": d.bad_payloads,
+            "incomplete_rows": d.incomplete_rows,
+            "duplicate_frames": d.duplicate_frames,
+        }

@@ -1,0 +1,82 @@
+"""`Rig` over any pyserial URL: a device or pty path, `socket://host:port`, `rfc2217://...`."""
+from __future__ import annotations
+
+import serial
+
+from drivers.base import Rig
+from drivers.protocol import DELIMITER, Frame, FrameDecoder, Message, encode
+from rigcore.errors import LinkError
+
+READ_TIMEOUT_S = 0.05
+"""Longest a read blocks (bounds the reader thread's shutdown where cancel_read is missing)."""
+SOCKET_CHUNK = 1 << 16
+
+
+def one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+class SerialRig(Rig):
+    """The protocol's COBS frames over a pyserial port (`serial.serial_for_url`).
+
+    Ports are opened exclusively; the baud rate matters only for real UARTs. The reader thread
+    reads whatever is waiting (`read(in_waiting or 1)`); for URL ports (sockets) it reads chunks
+    of up to 64 KiB, as their `in_waiting` only says whether anything is there."""
+
+    def __init__(self, url: str, *, baudrate: int = 2_000_000, **rig_kwargs) -> None:
+        super().__init__(url, **rig_kwargs)
+        self._decoder = FrameDecoder()
+        self._chunked = "://" in url
+        try:
+            self._port = serial.serial_for_url(
+                url, baudrate=baudrate, timeout=READ_TIMEOUT_S, write_timeout=1.0, exclusive=True
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise LinkError(f"{url}: cannot open: {one_line(exc)}") from None
+        try:
+            self._port.reset_input_buffer()
+            self._port.write(DELIMITER)  # ends any partial frame in the rig's decoder
+        except (serial.SerialException, OSError) as exc:
+            self._port.close()
+            raise LinkError(f"{url}: cannot use the port: {one_line(exc)}") from None
+        self._start()
+
+    def _send(self, msg: Message, seq: int) -> None:
+        try:
+            self._port.write(encode(msg, seq))
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            raise LinkError(f"{self.name}: write failed: {one_line(exc)}") from None
+
+    def _receive(self) -> list[Frame]:
+        try:
+            if self._chunked:
+                data = self._port.read(SOCKET_CHUNK)
+            else:
+                data = self._port.read(self._port.in_waiting or 1)
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            # pyserial raises TypeError/AttributeError when the port is closed under a read
+            raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None
+        return self._decoder.feed(data) if data else []
+
+    def _close_transport(self) -> None:
+        try:
+            if hasattr(self._port, "cancel_read"):
+                self._port.cancel_read()
+        except (serial.SerialException, OSError):
+            pass
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
+        self._port.close()
+
+    def _link_counters(self) -> dict[str, int]:
+        d = self._decoder
+        return {
+            "frames_ok": d.frames_ok,
+            "bytes_in": d.bytes_in,
+            "cobs_errors": d.cobs_errors,
+            "crc_errors": d.crc_errors,
+            "short_frames": d.short_frames,
+            "unknown_types": d.unknown_types,
+            "bad_payloads": d.bad_payloads,
+            "oversize_frames": d.oversize_frames,
+        }

@@ -1,0 +1,145 @@
+"""SAMPLES messages -> SampleBatch: scaling, unwrapping of the 32-bit sequence and clock, and
+detection of gaps (lost rows), duplicates (repeated rows, dropped) and reboots (both reset)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.protocol import Samples, counts_to_accel, counts_to_angle
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
+
+WRAP = 1 << 32
+HALF = 1 << 31
+
+
+def _signed32(x: int) -> int:
+    return (x + HALF) % WRAP - HALF
+
+
+@dataclass
+class Anomaly:
+    """Something in the sample stream worth an event: kind is 'gap', 'duplicate' or 'reboot'."""
+
+    kind: str
+    detail: str
+    rows: int
+
+
+class SampleAssembler:
+    """Turns consecutive SAMPLES messages of one rig into SampleBatch objects (vectorised).
+
+    - sequence numbers and device clock are unwrapped across their 32-bit wrap (the clock also
+      across long gaps, using the host clock to count whole wraps);
+    - a forward jump of the sequence is a gap; rows repeating ones already delivered (same
+      sequence, same device time) are dropped; a sequence going back to rows never seen, or
+      forward while the clock goes back, is a reboot: numbering restarts from the rig's counters.
+    After `new_segment()` (a fresh START_STREAM) a forward jump is expected and not a gap."""
+
+    def __init__(self, rig: RigInfo, history_rows: int = 8192) -> None:
+        self.rig = rig
+        self._hist_seq = np.full(history_rows, -1, dtype=np.int64)
+        self._hist_t = np.zeros(history_rows, dtype=np.uint32)
+        self._expected: int | None = None
+        """Unwrapped sequence number of the next row."""
+        self._last_t_us = 0
+        self._last_t_ext_us = 0
+        self._last_host_s = math.nan
+        self._segment_start = True
+
+    def new_segment(self) -> None:
+        self._segment_start = True
+
+    def push(self, msg: Samples, host_time_s: float = math.nan) -> tuple[SampleBatch | None, list[Anomaly]]:
+        """The new rows of `msg` as a batch (None if it brought none), and what was odd about it."""
+        n = len(msg)
+        if n == 0:
+            return None, []
+        t = msg.t_us
+        anomalies: list[Anomaly] = []
+        start = 0
+        if self._expected is None:
+            first_ext, t0_ext = msg.first_seq, int(t[0])
+        else:
+            d = _signed32(msg.first_seq - self._expected)
+            clock_back = _signed32(int(t[0]) - self._last_t_us) < 0 and not self._long_pause(host_time_s)
+            reboot = False
+            if d < 0:
+                start = self._repeated_rows(self._expected + d, t, -d)
+                reboot = start < 0
+                if start > 0:
+                    s0 = self._expected + d
+                    anomalies.append(Anomaly("duplicate", f"{start} repeated rows dropped (seq {s0}..{s0 + start - 1})", start))
+            elif clock_back:
+                reboot = True
+            elif d > 0 and not self._segment_start:
+                anomalies.append(Anomaly("gap", f"lost {d} rows (seq {self._expected}..{self._expected + d - 1})", d))
+            if reboot:
+                start = 0
+                first_ext, t0_ext = self._reboot(msg, anomalies)
+            else:
+                first_ext = self._expected + d
+                if start < n:
+                    t0_ext = self._last_t_ext_us + self._clock_step(int(t[start]), host_time_s)
+        self._segment_start = False
+        if start >= n:
+            return None, anomalies
+        t = t[start:]
+        steps = (t[1:] - t[:-1]).astype(np.int64)  # uint32 subtraction wraps: the clock's own wrap
+        t_ext = np.empty(len(t), dtype=np.int64)
+        t_ext[0] = t0_ext
+        np.cumsum(steps, out=t_ext[1:])
+        t_ext[1:] += t0_ext
+        seq = first_ext + start + np.arange(len(t), dtype=np.int64)
+        rows = msg.rows[start:]
+        batch = SampleBatch(
+            t_s=t_ext * 1e-6,
+            accel_m_s2=counts_to_accel(rows["accel_counts"], self.rig.accel_lsb_m_s2),
+            angle_rad=counts_to_angle(rows["encoder_counts"], self.rig.encoder_cpr),
+            disc_rate_rad_s=rows["disc_rate_rad_s"].astype(np.float64),
+            seq=seq,
+            host_time_s=host_time_s,
+        )
+        self._remember(seq, t)
+        self._expected = int(seq[-1]) + 1
+        self._last_t_us, self._last_t_ext_us, self._last_host_s = int(t[-1]), int(t_ext[-1]), host_time_s
+        return batch, anomalies
+
+    def _long_pause(self, host_time_s: float) -> bool:
+        """Did the host see more than half a clock wrap (35.8 min) pass since the last row?"""
+        return (host_time_s - self._last_host_s) * 1e6 > HALF
+
+    def _clock_step(self, t_us: int, host_time_s: float) -> int:
+        """Device microseconds since the last row: the wrapped difference plus whole wraps the host clock saw."""
+        step = (t_us - self._last_t_us) % WRAP
+        host_us = (host_time_s - self._last_host_s) * 1e6
+        if math.isfinite(host_us):
+            step += max(0, round((host_us - step) / WRAP)) * WRAP
+        return step
+
+    def _repeated_rows(self, first_ext: int, t: np.ndarray, overlap: int) -> int:
+        """How many leading rows repeat delivered ones (-1 if they do not match history: a reboot)."""
+        if overlap > len(self._hist_seq) or first_ext < 0:
+            return -1
+        k = min(overlap, len(t))
+        seq = first_ext + np.arange(k, dtype=np.int64)
+        idx = seq % len(self._hist_seq)
+        if np.array_equal(self._hist_seq[idx], seq) and np.array_equal(self._hist_t[idx], t[:k]):
+            return k
+        return -1
+
+    def _reboot(self, msg: Samples, anomalies: list[Anomaly]) -> tuple[int, int]:
+        anomalies.append(
+            Anomaly("reboot", f"rig counters restarted: seq {self._expected} -> {msg.first_seq}, "
+                              f"clock {self._last_t_us} -> {int(msg.t_us[0])} us", 0)
+        )
+        self._hist_seq[:] = -1
+        return msg.first_seq, int(msg.t_us[0])
+
+    def _remember(self, seq: np.ndarray, t: np.ndarray) -> None:
+        keep = min(len(seq), len(self._hist_seq))
+        idx = seq[-keep:] % len(self._hist_seq)
+        self._hist_seq[idx] = seq[-keep:]
+        self._hist_t[idx] = t[-keep:]
