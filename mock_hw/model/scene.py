@@ -153,9 +153,29 @@ class QuadcopterMotion:
     accel_m_s2: float = 2.0
     vertical_accel_m_s2: float = 1.0
     gust_m_s2: float = 1.0
-    gust_tilt_rad: float = 0.04
+    gust_tilt_rad: float = 0.06
     components: int = 4
     gust_components: int = 3
+
+
+@dataclass(frozen=True)
+class RateTableMotion:
+    """Constant-rate steps about one body axis at a time (smooth transitions), gravity only."""
+
+    kind: str = "rate-table"
+    steps_rad_s: tuple[float, ...] = (0.0, 1.0, -2.0)
+    """The rates held in turn about each axis."""
+    axes: str = "xyz"
+    """The body axes, in order, that the steps are applied about."""
+    step_s: float = 5.0
+    transition_s: float = 0.2
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+    @property
+    def length_s(self) -> float:
+        return len(self.axes) * len(self.steps_rad_s) * self.step_s
 
 
 @dataclass(frozen=True)
@@ -174,7 +194,7 @@ class ReplayMotion:
     """Time covered by the file after start_s."""
 
 
-MotionConfig = Union[StaticMotion, ConstantMotion, SinesMotion, QuadcopterMotion, ReplayMotion]
+MotionConfig = Union[StaticMotion, ConstantMotion, SinesMotion, QuadcopterMotion, RateTableMotion, ReplayMotion]
 
 
 @dataclass(frozen=True)

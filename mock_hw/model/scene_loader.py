@@ -16,6 +16,7 @@ from .scene import (
     ConstantMotion,
     DiscConfig,
     QuadcopterMotion,
+    RateTableMotion,
     ReplayMotion,
     RigConfig,
     Scene,
@@ -27,7 +28,7 @@ from .scene import (
 )
 
 _MOTIONS = {m.kind: m for m in (StaticMotion(), ConstantMotion(), SinesMotion(), QuadcopterMotion(),
-                                ReplayMotion())}
+                                RateTableMotion(), ReplayMotion())}
 
 
 def _show(v) -> str:
@@ -304,6 +305,8 @@ def _read_motion(t: _Table, base_dir: Path):
     kind = t.string("kind", "static", choices=tuple(_MOTIONS))
     if kind == "replay":
         return _read_replay(t, base_dir)
+    if kind == "rate-table":
+        return _read_rate_table(t)
     proto = _MOTIONS[kind]
     values = {}
     for f in dataclasses.fields(proto):
@@ -327,6 +330,25 @@ def _read_motion(t: _Table, base_dir: Path):
                 raise t.error(key, f"must be > 0, got {values[key]:g}")
     t.finish()
     return type(proto)(**values)
+
+
+def _read_rate_table(t: _Table) -> RateTableMotion:
+    d = RateTableMotion()
+    steps = d.steps_rad_s
+    if t.has("steps_rad_s"):
+        v = t._get("steps_rad_s")
+        if not (isinstance(v, list) and v and all(_is_number(x) for x in v)):
+            raise t.error("steps_rad_s", f"expected a non-empty list of numbers, got {_show(v)}")
+        steps = tuple(float(x) for x in v)
+    axes = t.string("axes", d.axes)
+    if not axes or any(a not in AXES for a in axes):
+        raise t.error("axes", f'expected letters from "xyz", e.g. "xyz" or "zx", got {_show(axes)}')
+    cfg = RateTableMotion(steps_rad_s=steps, axes=axes, step_s=t.number("step_s", d.step_s, positive=True),
+                          transition_s=t.number("transition_s", d.transition_s, positive=True),
+                          roll_deg=t.number("roll_deg", 0.0), pitch_deg=t.number("pitch_deg", 0.0),
+                          yaw_deg=t.number("yaw_deg", 0.0))
+    t.finish()
+    return cfg
 
 
 def _read_replay(t: _Table, base_dir: Path) -> ReplayMotion:

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 from .motion import ConstantMotionSource, Motion, QuadcopterMotionSource, SinesMotionSource, static_motion
+from .rate_table import RateTableMotionSource
 from .replay import ReplayMotionSource
-from .scene import ConstantMotion, MotionConfig, QuadcopterMotion, ReplayMotion, SinesMotion, StaticMotion
+from .scene import (ConstantMotion, MotionConfig, QuadcopterMotion, RateTableMotion, ReplayMotion, SinesMotion,
+                    StaticMotion)
 
 
 def make_motion(cfg: MotionConfig, seed: int) -> Motion:
@@ -16,6 +18,8 @@ def make_motion(cfg: MotionConfig, seed: int) -> Motion:
         return SinesMotionSource(cfg)
     if isinstance(cfg, QuadcopterMotion):
         return QuadcopterMotionSource(cfg, seed)
+    if isinstance(cfg, RateTableMotion):
+        return RateTableMotionSource(cfg)
     if isinstance(cfg, ReplayMotion):
         return ReplayMotionSource(cfg)
     raise TypeError(f"unknown motion config {cfg!r}")
