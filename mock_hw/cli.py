@@ -1,0 +1,135 @@
+"""`rig mock`: serve an emulated rig for a scene on a pty, a TCP port or an slcan pty.
+
+Prints what a client should open, alone on the first line of stdout, then serves until SIGINT
+or SIGTERM (docs/mock.md)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from rigcore.errors import UserError
+
+from .emulator import EmulatorConfig
+from .faults import FaultConfig
+from .scenes import load_mock_scene
+from .serve import make_emulator
+
+HELP = "serve an emulated rig (firmware + sensor model) on a pty, TCP port or slcan pty"
+
+OPTION_OF_KEY = {
+    "bit_error_rate": "--bit-error-rate", "drop_rate": "--drop-rate", "duplicate_rate": "--duplicate-rate",
+    "stall_at_s": "--stall-at", "stall_ms": "--stall-ms", "reboot_at_s": "--reboot-at",
+    "reboot_to": "--reboot-to", "disconnect_at_s": "--disconnect-at", "seed": "--fault-seed",
+}
+"""FaultConfig key -> the option that sets it (the scene's [faults] table uses the keys)."""
+
+
+def _probability(text: str) -> float:
+    v = float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
+    return v
+
+
+def _time_s(text: str) -> float:
+    v = float(text)
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a time >= 0, got {text}")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", type=Path, required=True, metavar="S.toml", help="scene TOML file")
+    link = p.add_mutually_exclusive_group()
+    link.add_argument("--pty", dest="transport", action="store_const", const="pty",
+                      help="serial protocol on a pseudo-terminal (default); prints its path")
+    link.add_argument("--tcp", metavar="HOST:PORT", nargs="?", const="127.0.0.1:0",
+                      help="serial protocol on a TCP port (default 127.0.0.1:0, a free port); "
+                           "prints the socket:// URL")
+    link.add_argument("--slcan-pty", dest="transport", action="store_const", const="slcan-pty",
+                      help="CAN mapping through an emulated slcan adapter on a pty; prints its path")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--realtime", dest="fast", action="store_false",
+                      help="model clock follows the wall clock (default)")
+    mode.add_argument("--fast", dest="fast", action="store_true",
+                      help="as fast as the link carries; the model clock stands still unless streaming")
+    p.add_argument("--seed", type=int, metavar="N", help="override the scene's seed")
+    p.add_argument("--duration", type=_positive, metavar="S",
+                   help="end the stream at model time S (default: run on past the scene's duration_s, "
+                        "except for a replay, which ends with the scene)")
+    p.add_argument("--batch-ms", type=_positive, default=5.0, metavar="MS",
+                   help="time span of one SAMPLES message, and the real-time pacing period (default 5)")
+    f = p.add_argument_group("fault injection (override the scene's [faults] table)")
+    f.add_argument("--bit-error-rate", type=_probability, metavar="P", help="per byte of outgoing frames")
+    f.add_argument("--drop-rate", type=_probability, metavar="P", help="per outgoing frame")
+    f.add_argument("--duplicate-rate", type=_probability, metavar="P", help="per outgoing frame")
+    f.add_argument("--stall-at", dest="stall_at_s", type=_time_s, metavar="S",
+                   help="stop sending at model time S ...")
+    f.add_argument("--stall-ms", type=_positive, metavar="N", help="... for N ms")
+    f.add_argument("--reboot-at", dest="reboot_at_s", type=_time_s, metavar="S",
+                   help="reboot at model time S (sequence and device clock restart)")
+    f.add_argument("--reboot-to", choices=("idle", "streaming"), help="state after the reboot (default idle)")
+    f.add_argument("--disconnect-at", dest="disconnect_at_s", type=_time_s, metavar="S",
+                   help="close the link at model time S")
+    f.add_argument("--fault-seed", type=int, metavar="N", help="seed of the injected faults (default: the scene's seed)")
+    f.add_argument("--fault-log", type=Path, metavar="PATH",
+                   help="write the injected-fault counters, final state and event log as JSON on exit")
+    p.set_defaults(transport="pty", fast=False)
+
+
+def _faults(scene_faults: FaultConfig, args: argparse.Namespace) -> FaultConfig:
+    merged = scene_faults.with_overrides(
+        bit_error_rate=args.bit_error_rate, drop_rate=args.drop_rate, duplicate_rate=args.duplicate_rate,
+        stall_at_s=args.stall_at_s, stall_ms=args.stall_ms, reboot_at_s=args.reboot_at_s,
+        reboot_to=args.reboot_to, disconnect_at_s=args.disconnect_at_s, seed=args.fault_seed)
+    return merged.validated(lambda key: OPTION_OF_KEY[key])
+
+
+def _announce(url: str) -> None:
+    print(url, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    scene, scene_faults = load_mock_scene(args.scene)
+    scene = scene.with_overrides(duration_s=args.duration, seed=args.seed)
+    config = EmulatorConfig(realtime=not args.fast, batch_s=args.batch_ms / 1000.0,
+                            faults=_faults(scene_faults, args))
+    kind = "tcp" if args.tcp is not None else args.transport
+    if args.fault_log is not None and not args.fault_log.parent.is_dir():
+        raise UserError(f"--fault-log: folder {args.fault_log.parent} does not exist")
+    unbounded = args.duration is None and scene.motion.kind != "replay"  # a replay ends with its file
+    emulator = make_emulator(scene, kind, args.tcp, config, unbounded=unbounded, on_new_url=_announce)
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _announce(emulator.transport.url)
+        emulator.serve(stop)
+    finally:
+        emulator.transport.close()
+        for s, h in previous.items():
+            signal.signal(s, h)
+        summary = emulator.summary()
+        if args.fault_log is not None:
+            args.fault_log.write_text(json.dumps(summary, indent=1) + "\n")
+        print(_summary_line(summary), file=sys.stderr, flush=True)
+    return 0
+
+
+def _summary_line(s: dict) -> str:
+    inj = s["injected"]
+    counts = ", ".join(f"{k}={inj[k]}" for k in ("frames_dropped", "frames_duplicated", "frames_corrupted",
+                                                  "bits_flipped", "stalls", "reboots", "disconnects"))
+    return (f"rig mock: {s['rows_sent']} rows sent to {s['clients']} client(s), {s['rows_overrun']} overrun; "
+            f"injected {counts}; final state {s['state']}, discs {'stopped' if s['discs_stopped'] else 'spinning'}")

@@ -1,0 +1,85 @@
+"""Putting an emulator together (Simulator, transport, wire) and running it on a thread for
+in-process use: `EmulatorThread`, and `VirtualRig` on a python-can virtual channel."""
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+from mock_hw.model import Simulator
+
+from .emulator import Emulator, EmulatorConfig
+from .transports.base import Transport
+from .transports.pty import PtyTransport
+from .transports.slcan import SlcanPtyTransport
+from .transports.tcp import TcpTransport, parse_host_port
+from .transports.virtual import VirtualTransport
+from .wire import CanWire, SerialWire, Wire
+
+TRANSPORT_KINDS = ("pty", "tcp", "slcan-pty", "virtual")
+
+
+def make_transport(kind: str, address: str | None = None) -> tuple[Transport, Callable[[], Wire]]:
+    """The transport of `kind` and the wire it speaks. `address`: HOST:PORT for tcp (default
+    127.0.0.1:0, a free port), the channel name for virtual (required); unused otherwise."""
+    if kind == "pty":
+        return PtyTransport(), SerialWire
+    if kind == "tcp":
+        return TcpTransport(*parse_host_port(address or "127.0.0.1:0")), SerialWire
+    if kind == "slcan-pty":
+        return SlcanPtyTransport(), CanWire
+    if kind == "virtual":
+        if not address:
+            raise ValueError("the virtual transport needs a channel name")
+        return VirtualTransport(address), CanWire
+    raise ValueError(f"unknown transport {kind!r} (known: {', '.join(TRANSPORT_KINDS)})")
+
+
+def make_emulator(scene, kind: str, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
+                  *, unbounded: bool = False, on_new_url: Callable[[str], None] = lambda url: None) -> Emulator:
+    """A ready emulator of `scene` on a new transport of `kind` (see make_transport).
+    `unbounded`: the model runs past the scene's duration (otherwise the stream ends there)."""
+    transport, wire = make_transport(kind, address)
+    return Emulator(Simulator(scene, unbounded=unbounded), scene, transport, wire, config, on_new_url=on_new_url)
+
+
+class EmulatorThread:
+    """An emulator serving on a daemon thread; `stop()` (or leaving the `with`) stops the discs,
+    ends the thread and closes the transport. Read `emulator` only after `stop()`, or through
+    what the host receives."""
+
+    def __init__(self, emulator: Emulator) -> None:
+        self.emulator = emulator
+        self.url = emulator.transport.url
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name=f"rig-emulator {self.url}", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            self.emulator.serve(self._stop)
+        except BaseException as exc:  # re-raised in stop(), so a test sees the emulator's failure
+            self._error = exc
+
+    def start(self) -> "EmulatorThread":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.emulator.transport.close()
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> "EmulatorThread":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def virtual_rig(scene, channel: str, config: EmulatorConfig = EmulatorConfig(), *,
+                unbounded: bool = False) -> EmulatorThread:
+    """The emulator on python-can `virtual` channel `channel` (in this process); not started.
+    A host opens `can.Bus(interface="virtual", channel=channel)` on the same channel."""
+    return EmulatorThread(make_emulator(scene, "virtual", channel, config, unbounded=unbounded))
