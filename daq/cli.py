@@ -12,6 +12,7 @@ SUBCOMMANDS = {
     "sim": "daq.commands.sim",
     "reprocess": "daq.commands.reprocess",
     "inspect": "daq.commands.inspect",
+    "mock": "mock_hw.cli",
 }
 """Subcommand name -> module; the module is imported only to build the parser."""
 
