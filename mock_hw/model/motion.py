@@ -134,6 +134,14 @@ class QuadcopterMotionSource(Motion):
     def at(self, t_s):
         return self._state(self._att.at(t_s), self._acc.at(t_s))
 
+    def attitude(self, t_s) -> np.ndarray:
+        """(3, N) roll, pitch, yaw (rad; R = Rz(yaw) Ry(pitch) Rx(roll) takes body to world)."""
+        return self._att.at(t_s)[:, 0]
+
+    def world_accel(self, t_s) -> np.ndarray:
+        """(3, N) acceleration of the body origin in the world frame (Z up), gravity excluded."""
+        return self._acc.at(t_s)[:, 0]
+
     def on_grid(self, first, n, rate_hz):
         return self._state(self._att.on_grid(first, n, rate_hz), self._acc.on_grid(first, n, rate_hz))
 

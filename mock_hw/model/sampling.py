@@ -3,7 +3,7 @@
 Quarter-turn: a sample is taken whenever the reference disc's corrected encoder angle crosses a
 multiple of pi/2. Crossings are found on a fixed global grid of cells (GRID_S, plus the instants
 where the disc's motion changes: commands, reversals, zero-rate points, so the angle is monotonic
-in every cell) and located by vectorised bisection to the last bit. The cells do not depend on
+in every cell) and located by a safeguarded Newton iteration (vectorised) to rounding level. The cells do not depend on
 how the caller chunks its requests, so neither do the sample times.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from .disc import DiscModel
 
 GRID_S = 1.0 / 1024.0
-BISECTIONS = 64
+NEWTON_STEPS = 8
 QUARTER = 0.5 * math.pi
 
 
@@ -64,7 +64,8 @@ class QuarterTurnClock:
         k1 = math.floor(b / GRID_S)
         edges = np.concatenate([[a], np.arange(k0, k1 + 1) * GRID_S, self._disc.breakpoints(a, b)])
         edges = np.unique(edges[(edges >= a) & (edges <= b)])
-        q = np.floor(self._x(edges))
+        x_edge = self._x(edges)
+        q = np.floor(x_edge)
         dq = np.diff(q).astype(np.int64)
         cells = np.nonzero(dq)[0]
         counts = np.abs(dq[cells])
@@ -72,22 +73,29 @@ class QuarterTurnClock:
         step = np.concatenate([np.arange(c) for c in counts]) if len(counts) else np.empty(0, np.int64)
         up = dq[cell] > 0
         level = np.where(up, q[cell] + 1 + step, q[cell] - step).astype(np.int64)
-        lo, hi = edges[cell], edges[cell + 1]
-        lv = level.astype(float)
-        for _ in range(BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            x = self._x(mid)
-            reached = np.where(up, x >= lv, x < lv)
-            hi = np.where(reached, mid, hi)
-            lo = np.where(reached, lo, mid)
-        order = np.argsort(hi, kind="stable")
-        t, level = hi[order], level[order]
+        t = self._locate(level.astype(float), up, edges[cell], edges[cell + 1], x_edge[cell], x_edge[cell + 1])
+        order = np.argsort(t, kind="stable")
+        t, level = t[order], level[order]
         keep = (t >= 0.0) & (t > self._last_t)
         if self._pend_t.size:
             keep &= t > self._pend_t[-1]
         self._pend_t = np.concatenate([self._pend_t, t[keep]])
         self._pend_level = np.concatenate([self._pend_level, level[keep]])
         self._searched_to = b
+
+    def _locate(self, lv, up, lo, hi, x_lo, x_hi) -> np.ndarray:
+        """Instants where x(t) = lv inside the brackets [lo, hi]: safeguarded Newton from the secant."""
+        t = lo + (lv - x_lo) / (x_hi - x_lo) * (hi - lo)
+        for _ in range(NEWTON_STEPS):
+            st = self._disc.at(t)
+            x = (st.theta - self._delta) / QUARTER
+            reached = np.where(up, x >= lv, x < lv)
+            hi = np.where(reached, t, hi)
+            lo = np.where(reached, lo, t)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_new = t - (x - lv) * QUARTER / st.rate
+            t = np.where((t_new >= lo) & (t_new <= hi), t_new, 0.5 * (lo + hi))
+        return t
 
     def _pop(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         t, lv = self._pend_t[:n], self._pend_level[:n]

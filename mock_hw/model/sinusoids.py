@@ -35,15 +35,20 @@ class SinusoidSum:
         return len(self._amp)
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
-        """(channels, orders, N): derivative d of channel j at arbitrary times."""
+        """(channels, orders, N): derivative d of channel j at arbitrary times.
+
+        Summed component by component with elementwise operations, so each value is independent
+        of how many times are passed at once (a matrix product's rounding may depend on the shape).
+        """
         t_s = np.asarray(t_s, float)
         out = np.zeros((self.n_channels, self.orders, t_s.size))
-        for j, (w, phi, wts) in enumerate(zip(self._w, self._phi, self._weights)):
-            if w.size == 0:
-                continue
-            ph = np.multiply.outer(t_s, w) + phi
-            e = np.cos(ph) + 1j * np.sin(ph)
-            out[j] = (e @ wts).imag.T
+        for j, (amp, w, phi) in enumerate(zip(self._amp, self._w, self._phi)):
+            for a, wk, pk in zip(amp, w, phi):
+                ph = wk * t_s + pk
+                sin, cos = np.sin(ph), np.cos(ph)
+                for d in range(self.orders):
+                    term = (sin, cos, -sin, -cos)[d % 4]
+                    out[j, d] += (a * wk**d) * term
         return out
 
     def on_grid(self, first: int, n: int, rate_hz: float) -> np.ndarray:
