@@ -95,7 +95,7 @@ class SampleAssembler:
         seq = first_ext + start + np.arange(len(t), dtype=np.int64)
         rows = msg.rows[start:]
         batch = SampleBatch(
-            t_s=t_ext * 1e-6,
+            t_s=t_ext / 1e6,
             accel_m_s2=counts_to_accel(rows["accel_counts"], self.rig.accel_lsb_m_s2),
             angle_rad=counts_to_angle(rows["encoder_counts"], self.rig.encoder_cpr),
             disc_rate_rad_s=rows["disc_rate_rad_s"].astype(np.float64),

@@ -86,7 +86,7 @@ def test_can_vector(vec):
     got = frames[0].msg
     if vec["type"] == MsgType.STATUS:
         assert (got.state, got.fault_flags, got.disc_rate_rad_s) == (msg.state, msg.fault_flags, msg.disc_rate_rad_s)
-        assert got.reason == "WATCHDOG|TX_OVERRUN"
+        assert got.reason == ""  # no reason text on CAN
     else:
         assert got == msg
     assert encode_can(msg, vec["seq"]) == [(vec["id"], bytes.fromhex(vec["data"]))]

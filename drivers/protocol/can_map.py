@@ -21,7 +21,6 @@ from .framing import Frame
 from .messages import (
     N_DISCS,
     Ack,
-    Fault,
     Heartbeat,
     Hello,
     Info,
@@ -33,7 +32,6 @@ from .messages import (
     State,
     Status,
     StopStream,
-    fault_names,
 )
 
 CAN_BITRATE = 1_000_000
@@ -168,7 +166,8 @@ class CanDecoder:
         self.incomplete_rows = 0
         self.duplicate_frames = 0
         self._db = load_dbc()
-        self._info_segments: list[bytes] = []
+        self._info_segments: list[bytes] | None = None
+        """Segments of the INFO being received; None while discarding the rest of a broken one."""
         self._pending: dict[int, list] = {}
         """extended seq -> [t_us, rate_raw, accel (3), encoder (3), parts bit mask]"""
         self._last16: int | None = None
@@ -202,8 +201,9 @@ class CanDecoder:
         return out
 
     def flush(self) -> list[Frame]:
-        """The complete rows held back so far (call when the bus goes quiet)."""
-        self._emit_ready()
+        """The rows held back so far; rows still missing a frame are dropped (call when the bus
+        has been quiet for longer than a row takes to send)."""
+        self._emit_ready(drop_incomplete=True)
         return self._take_ready()
 
     def _message(self, cid: CanId, data: bytes) -> list[Frame]:
@@ -228,7 +228,7 @@ class CanDecoder:
         # STATUS
         rates = tuple(float(sig[f"rate_{a}_rad_s"]) for a in "xyz")
         flags = int(sig["fault_flags"])
-        status = Status(State(sig["state"]), flags, rates, fault_names(flags))
+        status = Status(State(sig["state"]), flags, rates)
         nan = np.isnan(self._held_rate)
         self._held_rate[nan] = np.asarray(rates)[nan]
         return [Frame(0, status)]
@@ -239,15 +239,17 @@ class CanDecoder:
         index = data[0]
         if index == 0:
             self._info_segments = []
+        elif self._info_segments is None:
+            return []  # the rest of an INFO already lost
         elif index != len(self._info_segments):
-            self._info_segments = []
+            self._info_segments = None
             raise ProtocolError(f"INFO_SEG {index} out of order")
         self._info_segments.append(data[1:])
         blob = b"".join(self._info_segments)
         (size,) = _INFO_LEN.unpack_from(blob)
         if len(blob) < _INFO_LEN.size + size:
             return []
-        self._info_segments = []
+        self._info_segments = None
         return [Frame(0, Info.unpack(blob[_INFO_LEN.size : _INFO_LEN.size + size]))]
 
     def _extend(self, seq16: int) -> int:
