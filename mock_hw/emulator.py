@@ -132,11 +132,12 @@ class Emulator:
                 out += self._produce(now, link)
                 out += self.firmware.status_if_changed()
                 self._transmit(out, link, wire, now)
+            self._log("stop requested", **self._motion_state())
         except LinkClosed as exc:
-            self._log("link closed", cause=str(exc))
+            self._log("link closed", cause=str(exc), **self._motion_state())
         except _Disconnect:
             self.faults.counters.disconnects += 1
-            self._log("disconnect injected")
+            self._log("disconnect injected", **self._motion_state())
             reopen = True
         finally:
             self.firmware.host_lost()
@@ -146,6 +147,11 @@ class Emulator:
             link.close()
         if reopen:
             self.transport.reopen(self._on_new_url)
+
+    def _motion_state(self) -> dict:
+        """What the host left running, before the emulator's own safe stop."""
+        fw = self.firmware
+        return {"targets_rad_s": [float(r) for r in fw.targets_rad_s], "streaming": fw.streaming}
 
     def _timeout(self, now: float, link: Link, next_status: float) -> float:
         fw = self.firmware
@@ -220,12 +226,13 @@ class Emulator:
 
     def _fire(self, what: str, t_s: float) -> list[Message]:
         cfg = self.config.faults
-        self._log(f"{what} injected")
         if what == "stall":
+            self._log("stall injected", stall_ms=cfg.stall_ms)
             self.faults.counters.stalls += 1
             self._stall_until = self._clock() + cfg.stall_ms / 1000.0
             return []
         if what == "reboot":
+            self._log("reboot injected", reboot_to=cfg.reboot_to)
             self.faults.counters.reboots += 1
             self.firmware.reboot(t_s, resume_stream=cfg.reboot_to == "streaming" and self.firmware.streaming)
             return []

@@ -99,6 +99,8 @@ class FdByteLink(Link):
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # EIO from a pty master whose slave was closed, ECONNRESET
+                if chunks:
+                    break  # what the host sent last still counts; the next call reports the end
                 raise LinkClosed(str(exc)) from exc
             if not data:
                 if chunks:
@@ -133,6 +135,9 @@ class FdByteLink(Link):
 
     def has_room(self) -> bool:
         return len(self._out) < BYTES_LOW_WATER
+
+    def queued_bytes(self) -> int:
+        return len(self._out)
 
     def discard_output(self) -> None:
         self._out.clear()

@@ -8,7 +8,12 @@ from typing import Callable
 import can
 
 from .base import FdByteLink, Link, Transport
+from .can_outbox import CanOutbox
 from .pty import PtyTransport
+
+RAW_QUEUE_BYTES = 2048
+"""Frames move from the CAN outbox to the serial side only while less than this is queued
+there, so that the outbox's priority order still matters."""
 
 BITRATE_CODES = {"0": 10_000, "1": 20_000, "2": 50_000, "3": 100_000, "4": 125_000,
                  "5": 250_000, "6": 500_000, "7": 750_000, "8": 1_000_000, "9": 83_300}
@@ -65,9 +70,23 @@ class SlcanLink(Link):
         self.channel_open = False
         self.listen_only = False
         self.bitrate: int | None = None
+        self._frames = CanOutbox()
 
     def wait(self, timeout_s: float) -> None:
+        self._pump()  # so the serial side watches for room while frames wait
         self._raw.wait(timeout_s)
+        self._pump()
+
+    def _pump(self) -> None:
+        """Move frames to the serial side, as ASCII lines, while it has little queued."""
+        lines = []
+        queued = self._raw.queued_bytes()
+        while self._frames and queued < RAW_QUEUE_BYTES:
+            line = frame_to_ascii(self._frames.popleft())
+            lines.append(line)
+            queued += len(line)
+        if lines:
+            self._raw.send(lines)
 
     def receive(self) -> list:
         frames: list[can.Message] = []
@@ -110,7 +129,7 @@ class SlcanLink(Link):
                 replies.append(OK)
         elif cmd == "C":
             self.channel_open = False
-            self._raw.discard_output()
+            self._frames.clear()
             replies.append(OK)
         elif cmd == "V":
             replies.append(VERSION_REPLY)
@@ -125,12 +144,14 @@ class SlcanLink(Link):
 
     def send(self, units: list) -> None:
         if self.channel_open:  # a closed adapter is off the bus: the rig's frames go nowhere
-            self._raw.send([frame_to_ascii(m) for m in units])
+            self._frames.extend(units)
+            self._pump()
 
     def has_room(self) -> bool:
-        return self._raw.has_room()
+        return self._frames.has_room()
 
     def discard_output(self) -> None:
+        self._frames.clear()
         self._raw.discard_output()
 
     def close(self) -> None:

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import time
-from collections import deque
 
 import can
 
 from .base import Link, LinkClosed, Transport
+from .can_outbox import CanOutbox
 
-FRAMES_LOW_WATER = 256
-"""The emulator produces more frames only while fewer than this are queued for the host."""
-
-HOST_BACKLOG_FRAMES = 1024
+HOST_BACKLOG_FRAMES = 256
 """The virtual bus queues without limit; frames are handed over only while the host has fewer
 than this unread, so the model clock runs no faster than the host takes the frames."""
 
@@ -28,7 +25,7 @@ class VirtualLink(Link):
     def __init__(self, bus: can.BusABC) -> None:
         self._bus = bus
         self._rx: list[can.Message] = []
-        self._out: deque[can.Message] = deque()
+        self._out = CanOutbox()
 
     def _peers(self) -> list:
         return [q for q in self._bus.channel if q is not self._bus.queue]
@@ -63,7 +60,7 @@ class VirtualLink(Link):
             self._bus.send(self._out.popleft())
 
     def has_room(self) -> bool:
-        return len(self._out) < FRAMES_LOW_WATER
+        return self._out.has_room()
 
     def discard_output(self) -> None:
         self._out.clear()
