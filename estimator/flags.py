@@ -1,0 +1,46 @@
+"""Why an estimate is invalid: bit flags OR-ed into `Estimates.reason` (uint32)."""
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+
+class Invalid(enum.IntFlag):
+    """Reasons an estimate (or part of it) is missing. 0 means nothing went wrong."""
+
+    GAP = 1
+    """Lost samples (sequence-number jump) or a time jump inside the span the estimate uses."""
+    SATURATED = 2
+    """A reading within the saturation margin of the accelerometer's full scale."""
+    TOO_FEW_SAMPLES = 4
+    """Not enough samples yet (start of stream, window not full, ill-conditioned fit)."""
+    NOT_AT_SPEED = 8
+    """A disc's speed is not steady over the span (spin-up, speed change)."""
+    DISC_STOPPED = 16
+    """A disc turns slower than the method's minimum rate (no whole turns within the window limit)."""
+    REVERSING = 32
+    """A disc changes direction inside the span (spin-reversal transient)."""
+    UNCALIBRATED = 64
+    """Rate from the DC level was asked for but no bias is known yet (no calibration, no reversal)."""
+    CALIBRATING = 128
+    """Inside the at-rest calibration period: the rate is not output yet."""
+    NOT_CONVERGED = 256
+    """A filter's posterior standard deviation is above its validity threshold."""
+    BAD_ORDER = 512
+    """Encoder angles do not pass the quarter angles in turn order (missed or repeated quarter)."""
+
+
+DISC_FLAGS = (Invalid.GAP | Invalid.SATURATED | Invalid.TOO_FEW_SAMPLES | Invalid.NOT_AT_SPEED
+              | Invalid.DISC_STOPPED | Invalid.REVERSING | Invalid.BAD_ORDER)
+"""Flags that make one disc's contribution unusable."""
+
+
+def describe(reason: int) -> str:
+    """Readable names of the bits set in `reason`, e.g. 'GAP|SATURATED' ('' for 0)."""
+    return "|".join(f.name for f in Invalid if f & int(reason))
+
+
+def bit(flag: Invalid):
+    """The flag as a numpy uint32 (for in-place OR into uint32 arrays)."""
+    return np.uint32(flag)

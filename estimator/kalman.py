@@ -1,0 +1,231 @@
+"""`kalman`: a state-space filter over every sample.
+
+State: body specific force A_x, A_y, A_z (random walks, `accel_process_noise`) and each disc's
+DC level D_X, D_Y, D_Z (random walks, `bias_process_noise`); the process noises set the bandwidth.
+Measurement of disc d at each sample: y_d + r w_d^2 = A_p cos theta + A_q sin theta + D_d + noise,
+at the measured encoder angle, with the measured disc rate w_d removing the large centripetal
+term (so D_d = bias - 2 r w O_k - ... changes only with the body rate). Every reading is one scalar
+update in Joseph form, (I - K h) P (I - K h)^T + R K K^T, and P is symmetrised after each row, so
+it stays symmetric positive definite over arbitrarily long runs. A disc whose rate is not steady
+(spin-up, reversal) or whose reading saturates is skipped; when it is used again its DC variance
+is reset (the DC level jumps at a reversal).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
+
+from .base import Estimator
+from .common import RateParams, ValidityParams
+from .estimates import Estimates
+from .features import History, end_rows
+from .flags import Invalid, bit
+from .grid import OutputGrid
+from .params import param
+from .rate import RateFromDC
+from .trig import sincos
+
+_GAP = np.uint32(Invalid.GAP)
+_SAT = np.uint32(Invalid.SATURATED)
+_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
+_REV = np.uint32(Invalid.REVERSING)
+_STOP = np.uint32(Invalid.DISC_STOPPED)
+NX = 6
+
+
+@dataclass(frozen=True)
+class KalmanParams(ValidityParams, RateParams):
+    rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
+    accel_process_noise: float = param(
+        0.02, "random-walk intensity of the body acceleration, m/s^2/sqrt(s) (sets the bandwidth)", gt=0)
+    bias_process_noise: float = param(
+        0.01, "random-walk intensity of each disc's DC level, m/s^2/sqrt(s)", gt=0)
+    noise_var_m2_s4: float = param(0.01, "accelerometer white-noise variance per sample, (m/s^2)^2", gt=0)
+    max_accel_std_m_s2: float = param(
+        0.05, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
+    max_dc_std_m_s2: float = param(
+        0.01, "a DC level whose posterior standard deviation exceeds this gives no rate", gt=0)
+    steady_turns: float = param(
+        1.0, "time constant, in turns, of the reference a disc's rate is compared with for steadiness", gt=0)
+    initial_var_m2_s4: float = param(100.0, "initial variance of every state, (m/s^2)^2", gt=0)
+
+
+@numba.njit(cache=True)
+def _record(o, x, p, w, flags, used, out_x, out_var, out_w, out_flags, out_used):
+    for a in range(NX):
+        out_x[o, a] = x[a]
+        out_var[o, a] = p[a, a]
+    for d in range(3):
+        out_w[o, d] = w[d]
+        out_used[o, d] = used[d]
+        used[d] = False
+    out_flags[o] = flags[0]
+    flags[0] = 0
+
+
+@numba.njit(cache=True)
+def filter_rows(t, accel, angle, rate, gapc, sat_level, radius, qa, qb, noise_var, min_rate, tol,
+                steady_turns, reset_var, x, p, sf, w_ref, gate, last_sign, last_w, flags, used, gap_prev,
+                out_rows, out_x, out_var, out_w, out_flags, out_used):
+    """Filter new rows; record the state after row out_rows[k] (-1: before the first new row).
+
+    Carried state: x (6,), p (6, 6), sf = [started, t_prev], w_ref, gate, last_sign, last_w (3,),
+    flags (1,) and used (3,) accumulated since the last record, gap_prev (1,).
+    """
+    h = np.zeros(NX)
+    u = np.zeros(NX)
+    k = np.zeros(NX)
+    mh = np.zeros(NX)
+    m = np.zeros((NX, NX))
+    o = 0
+    n_out = out_rows.shape[0]
+    while o < n_out and out_rows[o] < 0:
+        _record(o, x, p, last_w, flags, used, out_x, out_var, out_w, out_flags, out_used)
+        o += 1
+    for i in range(t.shape[0]):
+        dt = t[i] - sf[1] if sf[0] else 0.0
+        if dt > 0.0:
+            for a in range(3):
+                p[a, a] += qa * qa * dt
+                p[3 + a, 3 + a] += qb * qb * dt
+        if gapc[i] != gap_prev[0]:
+            flags[0] |= _GAP
+            gap_prev[0] = gapc[i]
+        for d in range(3):
+            w = rate[i, d]
+            last_w[d] = w
+            if not sf[0]:
+                w_ref[d] = w
+            elif dt > 0.0:
+                alpha = min(1.0, dt * abs(w) / (2.0 * math.pi * steady_turns))
+                w_ref[d] += alpha * (w - w_ref[d])
+            sgn = 1 if w > 0 else -1
+            if not (abs(w) >= min_rate):
+                flags[0] |= _STOP
+                gate[d] = 0
+                continue
+            if abs(w - w_ref[d]) > tol * abs(w):
+                flags[0] |= _REV if (last_sign[d] != 0 and sgn != last_sign[d]) else _SPEED
+                gate[d] = 0
+                continue
+            if abs(accel[i, d]) >= sat_level:
+                flags[0] |= _SAT
+                continue
+            if gate[d] == 0 and last_sign[d] != 0:
+                for a in range(NX):
+                    p[3 + d, a] = 0.0
+                    p[a, 3 + d] = 0.0
+                p[3 + d, 3 + d] = reset_var
+            gate[d] = 1
+            last_sign[d] = sgn
+            used[d] = True
+            s1, c1 = sincos(angle[i, d])
+            ip, iq, idc = (d + 1) % 3, (d + 2) % 3, 3 + d
+            for a in range(NX):
+                h[a] = 0.0
+            h[ip] = c1
+            h[iq] = s1
+            h[idc] = 1.0
+            z = accel[i, d] + radius[d] * w * w
+            for a in range(NX):
+                u[a] = p[a, ip] * c1 + p[a, iq] * s1 + p[a, idc]
+            s = u[ip] * c1 + u[iq] * s1 + u[idc] + noise_var
+            innov = z - (x[ip] * c1 + x[iq] * s1 + x[idc])
+            for a in range(NX):
+                k[a] = u[a] / s
+                x[a] += k[a] * innov
+            # Joseph form: m = (I - k h^T) p; p = m (I - k h^T)^T + R k k^T
+            for a in range(NX):
+                for b in range(NX):
+                    m[a, b] = p[a, b] - k[a] * u[b]
+            for a in range(NX):
+                mh[a] = m[a, ip] * c1 + m[a, iq] * s1 + m[a, idc]
+            for a in range(NX):
+                for b in range(NX):
+                    p[a, b] = m[a, b] - mh[a] * k[b] + noise_var * k[a] * k[b]
+        for a in range(NX):
+            for b in range(a):
+                v = 0.5 * (p[a, b] + p[b, a])
+                p[a, b] = v
+                p[b, a] = v
+        sf[0] = 1.0
+        sf[1] = t[i]
+        while o < n_out and out_rows[o] == i:
+            _record(o, x, p, last_w, flags, used, out_x, out_var, out_w, out_flags, out_used)
+            o += 1
+
+
+class KalmanEstimator(Estimator):
+    name = "kalman"
+
+    def __init__(self, rig: RigInfo, params: KalmanParams):
+        self.params = params
+        self.rig = rig
+        self.radius = np.asarray(rig.radius_m, np.float64)
+        self._gap_s = params.gap_s(rig)
+        self._hist = History(0.0, params.saturation_level_m_s2(rig), self._gap_s)
+        self._grid = OutputGrid(params.rate_hz)
+        self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
+        self.x = np.zeros(NX)
+        self.p = np.eye(NX) * params.initial_var_m2_s4
+        self._sf = np.zeros(2)
+        self._w_ref = np.zeros(3)
+        self._gate = np.zeros(3, np.int64)
+        self._last_sign = np.zeros(3, np.int64)
+        self._last_w = np.full(3, np.nan)
+        self._flags = np.zeros(1, np.uint32)
+        self._used = np.zeros(3, np.bool_)
+        self._gap_prev = np.zeros(1, np.int64)
+        self._t_prev = math.nan
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """The current state covariance (6 x 6: A_x, A_y, A_z, D_X, D_Y, D_Z)."""
+        return self.p.copy()
+
+    def update(self, batch: SampleBatch) -> Estimates:
+        n = len(batch)
+        if not n:
+            return Estimates.empty()
+        h, pr = self._hist, self.params
+        first = h.append(batch)
+        t_out = self._grid.take(h.t[0] if h.at_stream_start else None, h.t[-1])
+        e = end_rows(h.t, t_out) - first
+        m = len(t_out)
+        out_x, out_var = np.empty((m, NX)), np.empty((m, NX))
+        out_w, out_flags, out_used = np.empty((m, 3)), np.zeros(m, np.uint32), np.zeros((m, 3), np.bool_)
+        t_end = np.where(e >= 0, h.t[np.maximum(e + first, 0)], self._t_prev)
+        filter_rows(h.t[first:], h.accel[first:], h.angle[first:], h.disc_rate[first:], h.gapc[first:],
+                    pr.saturation_level_m_s2(self.rig), self.radius, pr.accel_process_noise,
+                    pr.bias_process_noise, pr.noise_var_m2_s4, pr.min_rate_rad_s, pr.rate_tolerance,
+                    pr.steady_turns, pr.initial_var_m2_s4, self.x, self.p, self._sf, self._w_ref, self._gate,
+                    self._last_sign, self._last_w, self._flags, self._used, self._gap_prev,
+                    e.astype(np.int64), out_x, out_var, out_w, out_flags, out_used)
+        self._t_prev = float(h.t[-1])
+        h.trim()
+        return self._estimates(t_out, t_end, out_x, out_var, out_w, out_flags, out_used)
+
+    def finish(self) -> Estimates:
+        return Estimates.empty()
+
+    def _estimates(self, t_out, t_end, x, var, w, flags, used) -> Estimates:
+        pr = self.params
+        reason = flags.copy()
+        in_gap = t_out - t_end > self._gap_s
+        reason[in_gap] |= bit(Invalid.GAP)
+        accel = x[:, :3].copy()
+        axis_seen = used[:, [2, 0, 1]] | used[:, [1, 2, 0]]
+        conv = var[:, :3] <= pr.max_accel_std_m_s2 ** 2
+        reason[~conv.all(axis=1)] |= bit(Invalid.NOT_CONVERGED)
+        accel[~(conv & axis_seen) | in_gap[:, None]] = np.nan
+        dc = x[:, 3:] - self.radius * w * w
+        dc_ok = used & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
+        dc[~dc_ok] = np.nan
+        omega, rate_reason = self._rate.process(t_end, dc, w, dc_ok, var[:, 3:])
+        return Estimates(t_end, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)

@@ -1,0 +1,242 @@
+"""`quarter-turn`: the paper's method. Per disc and turn, the samples nearest theta = 0, pi/2,
+pi, 3 pi/2 (by the measured encoder angle); half-differences of opposite samples give the cos
+and sin coefficients, half-sums the DC level; the two discs that see a body axis are averaged.
+One estimate per turn, at the mean time of the samples used.
+
+With eqs 12-14 (disc about Z reads A_x cos + A_y sin + DC): cos = (a(0) - a(pi)) / 2,
+sin = (a(pi/2) - a(3 pi/2)) / 2, whatever the spin direction (samples are identified by angle).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
+
+from .base import Estimator
+from .common import RateParams, ValidityParams
+from .estimates import Estimates
+from .flags import Invalid
+from .params import param
+from .rate import RateFromDC
+
+HALF_PI = 0.5 * math.pi
+_GAP = np.uint32(Invalid.GAP)
+_SAT = np.uint32(Invalid.SATURATED)
+_ORDER = np.uint32(Invalid.BAD_ORDER)
+_REV = np.uint32(Invalid.REVERSING)
+_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
+_STOP = np.uint32(Invalid.DISC_STOPPED)
+_MISSING = np.uint32(Invalid.DISC_STOPPED)
+
+# per-disc visit state: sector, best distance, y, t, phi, saturated
+# per-disc turn state: n visits, direction, then 4 x (sector, y, t, phi, saturated)
+_RES = 7  # result columns: t, cos, sin, dc, dc variance, signed rate, span
+
+
+@numba.njit(cache=True)
+def _emit(res, res_flag, res_n, d, vals, flag):
+    k = res_n[d]
+    for c in range(_RES):
+        res[d, k, c] = vals[c]
+    res_flag[d, k] = flag
+    res_n[d] = k + 1
+
+
+@numba.njit(cache=True)
+def _close_turn(turn, d, flag, min_rate, tol, res, res_flag, res_n):
+    """Emit the turn being built (complete when 4 visits, else flagged) and clear it."""
+    nv = int(turn[d, 0])
+    if nv == 0:
+        return
+    vals = np.full(_RES, np.nan)
+    tsum = 0.0
+    for v in range(nv):
+        tsum += turn[d, 2 + 5 * v + 2]
+    vals[0] = tsum / nv
+    vals[6] = turn[d, 2 + 5 * (nv - 1) + 2] - turn[d, 2 + 2]
+    if nv == 4 and flag == 0:
+        y = np.empty(4)
+        sat = False
+        for v in range(4):
+            y[int(turn[d, 2 + 5 * v])] = turn[d, 2 + 5 * v + 1]
+            sat = sat or turn[d, 2 + 5 * v + 4] > 0
+        t0, t1, t2, t3 = turn[d, 4], turn[d, 9], turn[d, 14], turn[d, 19]
+        p0, p1, p2, p3 = turn[d, 5], turn[d, 10], turn[d, 15], turn[d, 20]
+        w = (p3 - p0) / (t3 - t0)
+        wa = (p2 - p0) / (t2 - t0)
+        wb = (p3 - p1) / (t3 - t1)
+        if sat:
+            flag |= _SAT
+        if not (abs(w) >= min_rate):
+            flag |= _STOP
+        elif abs(wa - wb) > tol * abs(w):
+            flag |= _SPEED
+        if flag == 0:
+            h1 = 0.5 * (y[0] + y[2])
+            h2 = 0.5 * (y[1] + y[3])
+            vals[1] = 0.5 * (y[0] - y[2])
+            vals[2] = 0.5 * (y[1] - y[3])
+            vals[3] = 0.5 * (h1 + h2)
+            vals[4] = 0.25 * (h1 - h2) ** 2
+            vals[5] = w
+    elif flag == 0:
+        flag = _ORDER
+    _emit(res, res_flag, res_n, d, vals, flag)
+    turn[d, 0] = 0.0
+
+
+@numba.njit(cache=True)
+def _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n):
+    """The disc left the sector of `visit`: add its nearest sample to the turn being built."""
+    sector = int(visit[d, 0])
+    nv = int(turn[d, 0])
+    if nv == 1:
+        step = (sector - int(turn[d, 2])) & 3
+        if step == 1 or step == 3:
+            turn[d, 1] = 1.0 if step == 1 else -1.0
+        else:
+            _close_turn(turn, d, _ORDER, min_rate, tol, res, res_flag, res_n)
+            nv = 0
+    elif nv > 1:
+        prev = int(turn[d, 2 + 5 * (nv - 1)])
+        if sector != ((prev + int(turn[d, 1])) & 3):
+            back = sector == ((prev - int(turn[d, 1])) & 3)
+            _close_turn(turn, d, _REV if back else _ORDER, min_rate, tol, res, res_flag, res_n)
+            nv = 0
+    if nv == 0 and sector != 0:
+        return
+    base = 2 + 5 * nv
+    turn[d, base] = sector
+    turn[d, base + 1] = visit[d, 2]
+    turn[d, base + 2] = visit[d, 3]
+    turn[d, base + 3] = visit[d, 4]
+    turn[d, base + 4] = visit[d, 5]
+    turn[d, 0] = nv + 1
+    if nv + 1 == 4:
+        _close_turn(turn, d, np.uint32(0), min_rate, tol, res, res_flag, res_n)
+
+
+@numba.njit(cache=True)
+def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, visit, turn,
+          res, res_flag, res_n):
+    """Run the per-disc quarter-angle state machine over new rows; completed turns go to res."""
+    for i in range(t.shape[0]):
+        gap = gapc[i] != gap_prev[0]
+        gap_prev[0] = gapc[i]
+        for d in range(3):
+            th = angle[i, d]
+            q = int(np.floor(th / HALF_PI + 0.5)) & 3
+            dist = th - q * HALF_PI
+            dist = abs(dist - 2.0 * math.pi * np.floor(dist / (2.0 * math.pi) + 0.5))
+            if gap:
+                if turn[d, 0] > 0:
+                    _close_turn(turn, d, _GAP, min_rate, tol, res, res_flag, res_n)
+                visit[d, 0] = -1.0
+            if q != int(visit[d, 0]):
+                if visit[d, 0] >= 0:
+                    _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n)
+                visit[d, 0] = q
+                visit[d, 1] = np.inf
+            if dist < visit[d, 1]:
+                visit[d, 1] = dist
+                visit[d, 2] = accel[i, d]
+                visit[d, 3] = t[i]
+                visit[d, 4] = phi[d, i]
+                visit[d, 5] = 1.0 if abs(accel[i, d]) >= sat_level else 0.0
+
+
+@dataclass(frozen=True)
+class QuarterTurnParams(ValidityParams, RateParams):
+    pass
+
+
+class QuarterTurnEstimator(Estimator):
+    name = "quarter-turn"
+
+    def __init__(self, rig: RigInfo, params: QuarterTurnParams):
+        from .features import History
+
+        self.params = params
+        self.rig = rig
+        self._hist = History(0.0, params.saturation_level_m_s2(rig), params.gap_s(rig))
+        self._visit = np.full((3, 6), -1.0)
+        self._turn = np.zeros((3, 2 + 5 * 4))
+        self._gap_prev = np.zeros(1, np.int64)
+        self._queues: list[list] = [[], [], []]
+        self.max_turn_s = 2.0 * math.pi / params.min_rate_rad_s
+        self._rate = RateFromDC(params, rig.radius_m, 1.5 * rig.max_rate_rad_s / (2.0 * math.pi) + 1.0)
+
+    def update(self, batch: SampleBatch) -> Estimates:
+        if not len(batch):
+            return Estimates.empty()
+        h = self._hist
+        first = h.append(batch)
+        n = len(batch)
+        res = np.empty((3, n + 3, _RES))
+        res_flag = np.zeros((3, n + 3), np.uint32)
+        res_n = np.zeros(3, np.int64)
+        p = self.params
+        _pick(h.t[first:], h.angle[first:], h.accel[first:], h.phi[:, first:], h.gapc[first:], self._gap_prev,
+              p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._visit, self._turn,
+              res, res_flag, res_n)
+        for d in range(3):
+            self._queues[d].extend((*res[d, k], int(res_flag[d, k])) for k in range(res_n[d]))
+        out = self._merge(float(h.t[-1]))
+        h.trim()
+        return out
+
+    def finish(self) -> Estimates:
+        return self._merge(math.inf)
+
+    def _merge(self, t_now: float) -> Estimates:
+        """Group the three discs' turns that belong together (times within half a turn) into rows.
+
+        A group is closed once no disc can still deliver a matching turn, so the grouping does
+        not depend on chunking.
+        """
+        rows = []
+        q = self._queues
+        while any(q):
+            heads = [qq[0] if qq else None for qq in q]
+            t_min = min(hd[0] for hd in heads if hd is not None)
+            rates = [abs(hd[5]) for hd in heads if hd is not None and math.isfinite(hd[5])]
+            tol = 0.5 * 2.0 * math.pi / max(max(rates, default=0.0), self.params.min_rate_rad_s)
+            members = [d for d in range(3) if heads[d] is not None and heads[d][0] <= t_min + tol]
+            waiting = any(not q[d] for d in range(3) if d not in members)
+            if waiting and t_now <= t_min + tol + self.max_turn_s:
+                break
+            rows.append([(d, q[d].pop(0)) for d in members])
+        return self._rows(rows)
+
+    def _rows(self, rows) -> Estimates:
+        m = len(rows)
+        if m == 0:
+            return Estimates.empty()
+        t = np.empty(m)
+        cos = np.full((m, 3), np.nan)
+        sin = np.full((m, 3), np.nan)
+        dc = np.full((m, 3), np.nan)
+        dcv = np.full((m, 3), np.nan)
+        w = np.full((m, 3), np.nan)
+        reason = np.zeros(m, np.uint32)
+        for i, members in enumerate(rows):
+            t[i] = sum(r[0] for _, r in members) / len(members)
+            present = {d for d, _ in members}
+            for d in range(3):
+                if d not in present:
+                    reason[i] |= _MISSING
+            for d, r in members:
+                reason[i] |= r[7]
+                if r[7] == 0:
+                    cos[i, d], sin[i, d], dc[i, d], dcv[i, d], w[i, d] = r[1], r[2], r[3], r[4], r[5]
+        from .fusion import fuse
+
+        accel = fuse(cos, sin)
+        ok = np.isfinite(dc)
+        omega, rate_reason = self._rate.process(t, dc, w, ok, dcv)
+        return Estimates(t, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)

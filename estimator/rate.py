@@ -1,0 +1,241 @@
+"""Body rate without gyros, from each disc's DC level.
+
+Physics (radial sensor at radius r on a disc spinning at w about body axis k, body rate Omega):
+    DC_k = b_k - r (w + O_k)^2 - r (O_p^2 + O_q^2) / 2
+with b_k the sensor's bias and p, q the other two axes. With the bias known,
+    O_k = sign(w) sqrt((b_k - DC_k - r (O_p^2 + O_q^2)/2) / r) - w,
+solved for the three axes together by fixed-point iteration on the cross-axis term.
+
+The bias comes from calibrations, each a (time, bias) point per disc:
+- at rest (`calibration_s`): b = mean of DC + r w^2 over the first seconds;
+- at a spin reversal (w -> -w'): with the DC levels D1 before and D2 after, averaged over
+  `reversal_average_s` each, D1 - D2 = -r (w1 - w2)(w1 + w2 + 2 O), which gives O and then b
+  without knowing b (for w2 = -w1: D1 - D2 = -4 r w1 O). A side whose DC level is not steady
+  (mean squared deviation above 9 times its expected noise) is not used.
+Between calibrations the bias is the least-squares line through the latest `bias_fit_points`
+calibrations (so a linear drift is followed).
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .common import RateParams
+from .flags import Invalid
+
+_CAL = np.uint32(Invalid.CALIBRATING)
+_UNCAL = np.uint32(Invalid.UNCALIBRATED)
+# segment sums: n, t, D - Dref, (D - Dref)^2, w, X, var, Dref
+_SEG = 8
+
+
+@numba.njit(cache=True)
+def _seg_add(seg, t, dc, w, x, v):
+    if seg[0] == 0.0:
+        seg[7] = dc
+    dd = dc - seg[7]
+    seg[0] += 1.0
+    seg[1] += t
+    seg[2] += dd
+    seg[3] += dd * dd
+    seg[4] += w
+    seg[5] += x
+    seg[6] += v
+
+
+@numba.njit(cache=True)
+def _seg_means(seg):
+    """(n, t, D, msd, w, X, var) of a segment."""
+    n = seg[0]
+    d = seg[2] / n
+    return n, seg[1] / n, seg[7] + d, max(seg[3] / n - d * d, 0.0), seg[4] / n, seg[5] / n, seg[6] / n
+
+
+@numba.njit(cache=True)
+def _add_cal(cal_t, cal_b, cal_n, d, t, b):
+    nf = cal_t.shape[1]
+    k = cal_n[d] % nf
+    cal_t[d, k] = t
+    cal_b[d, k] = b
+    cal_n[d] += 1
+
+
+@numba.njit(cache=True)
+def _bias_at(cal_t, cal_b, cal_n, d, t):
+    nf = cal_t.shape[1]
+    cnt = min(cal_n[d], nf)
+    last = (cal_n[d] - 1) % nf
+    if cnt == 1:
+        return cal_b[d, last]
+    t0 = cal_t[d, last]
+    tm = 0.0
+    bm = 0.0
+    for j in range(cnt):
+        tm += cal_t[d, j] - t0
+        bm += cal_b[d, j]
+    tm /= cnt
+    bm /= cnt
+    sxx = 0.0
+    sxy = 0.0
+    for j in range(cnt):
+        dx = cal_t[d, j] - t0 - tm
+        sxx += dx * dx
+        sxy += dx * (cal_b[d, j] - bm)
+    slope = sxy / sxx if sxx > 0.0 else 0.0
+    return bm + slope * (t - t0 - tm)
+
+
+@numba.njit(cache=True)
+def _calibrate(pre, post, radius, cal_t, cal_b, cal_n, d):
+    n1, t1, d1, msd1, w1, x1, v1 = _seg_means(pre)
+    n2, t2, d2, msd2, w2, x2, v2 = _seg_means(post)
+    if msd1 > 9.0 * v1 + 1e-10 or msd2 > 9.0 * v2 + 1e-10:
+        return
+    o = 0.5 * (-(d1 - d2) / (radius * (w1 - w2)) - (w1 + w2))
+    b = 0.5 * (d1 + radius * (w1 + o) ** 2 + x1 + d2 + radius * (w2 + o) ** 2 + x2)
+    _add_cal(cal_t, cal_b, cal_n, d, 0.5 * (t1 + t2), b)
+
+
+@numba.njit(cache=True)
+def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s,
+                 sf, cal, cal_t, cal_b, cal_n, pol, ring, ring_n, pre, post, post_on, last_om,
+                 omega, reason):
+    """One pass over output rows; every array after max_gap_s is carried state (see RateFromDC)."""
+    cap = ring.shape[1]
+    om = np.empty(3)
+    xx = np.empty(3)
+    for i in range(t.shape[0]):
+        ti = t[i]
+        if np.isnan(sf[0]):
+            sf[0] = ti
+        if cal_s > 0.0 and ti < sf[0] + cal_s:
+            for d in range(3):
+                omega[i, d] = np.nan
+                if ok[i, d]:
+                    cal[d, 0] += 1.0
+                    cal[d, 1] += dc[i, d] + radius[d] * w[i, d] ** 2
+                    cal[d, 2] += ti
+                    pol[d] = 1 if w[i, d] > 0 else -1
+            reason[i] |= _CAL
+            continue
+        if cal_s > 0.0 and sf[1] == 0.0:
+            for d in range(3):
+                if cal[d, 0] > 0:
+                    _add_cal(cal_t, cal_b, cal_n, d, cal[d, 2] / cal[d, 0], cal[d, 1] / cal[d, 0])
+            sf[1] = 1.0
+        # rate from DC, cross-axis term by fixed-point iteration
+        for d in range(3):
+            xx[d] = 0.0
+        for d in range(3):
+            p, q = (d + 1) % 3, (d + 2) % 3
+            op = last_om[p] if np.isfinite(last_om[p]) else 0.0
+            oq = last_om[q] if np.isfinite(last_om[q]) else 0.0
+            xx[d] = 0.5 * radius[d] * (op * op + oq * oq)
+        for _ in range(3):
+            for d in range(3):
+                om[d] = np.nan
+                if ok[i, d] and cal_n[d] > 0:
+                    arg = (_bias_at(cal_t, cal_b, cal_n, d, ti) - dc[i, d] - xx[d]) / radius[d]
+                    if arg >= 0.0:
+                        sgn = 1.0 if w[i, d] > 0 else -1.0
+                        om[d] = sgn * np.sqrt(arg) - w[i, d]
+            for d in range(3):
+                p, q = (d + 1) % 3, (d + 2) % 3
+                op = om[p] if np.isfinite(om[p]) else 0.0
+                oq = om[q] if np.isfinite(om[q]) else 0.0
+                xx[d] = 0.5 * radius[d] * (op * op + oq * oq)
+        for d in range(3):
+            omega[i, d] = om[d]
+            if ok[i, d] and not np.isfinite(om[d]):
+                reason[i] |= _UNCAL
+            if np.isfinite(om[d]):
+                last_om[d] = om[d]
+        if not use_rev:
+            continue
+        # spin-reversal bookkeeping
+        for d in range(3):
+            if not ok[i, d]:
+                continue
+            sgn = 1 if w[i, d] > 0 else -1
+            if pol[d] == 0:
+                pol[d] = sgn
+            if sgn == pol[d]:
+                k = ring_n[d] % cap
+                ring[d, k, 0] = ti
+                ring[d, k, 1] = dc[i, d]
+                ring[d, k, 2] = w[i, d]
+                ring[d, k, 3] = xx[d]
+                ring[d, k, 4] = dcvar[i, d]
+                ring_n[d] += 1
+                if post_on[d]:
+                    _seg_add(post[d], ti, dc[i, d], w[i, d], xx[d], dcvar[i, d])
+                    if ti - post[d, 1] / post[d, 0] >= 0.5 * avg_s:
+                        _calibrate(pre[d], post[d], radius[d], cal_t, cal_b, cal_n, d)
+                        post_on[d] = False
+                continue
+            # direction changed: the old phase's last avg_s seconds are the "before" side
+            for k in range(_SEG):
+                pre[d, k] = 0.0
+                post[d, k] = 0.0
+            cnt = min(ring_n[d], cap)
+            t_last = ring[d, (ring_n[d] - 1) % cap, 0] if cnt else -np.inf
+            for j in range(cnt):
+                k = (ring_n[d] - 1 - j) % cap
+                if ring[d, k, 0] < t_last - avg_s:
+                    break
+                _seg_add(pre[d], ring[d, k, 0], ring[d, k, 1], ring[d, k, 2], ring[d, k, 3], ring[d, k, 4])
+            post_on[d] = pre[d, 0] >= 2 and ti - t_last <= max_gap_s
+            if post_on[d]:
+                _seg_add(post[d], ti, dc[i, d], w[i, d], xx[d], dcvar[i, d])
+            ring_n[d] = 0
+            k = 0
+            ring[d, k, 0] = ti
+            ring[d, k, 1] = dc[i, d]
+            ring[d, k, 2] = w[i, d]
+            ring[d, k, 3] = xx[d]
+            ring[d, k, 4] = dcvar[i, d]
+            ring_n[d] = 1
+            pol[d] = sgn
+
+
+class RateFromDC:
+    """Streaming rate-from-DC for one estimator: feed its output rows in order."""
+
+    def __init__(self, params: RateParams, radius_m, max_rows_per_s: float):
+        self.params = params
+        self.radius = np.asarray(radius_m, dtype=np.float64)
+        cap = int(np.ceil(params.reversal_average_s * max_rows_per_s)) + 4
+        self._sf = np.array([np.nan, 0.0])
+        self._cal = np.zeros((3, 3))
+        self._cal_t = np.zeros((3, params.bias_fit_points))
+        self._cal_b = np.zeros((3, params.bias_fit_points))
+        self._cal_n = np.zeros(3, np.int64)
+        self._pol = np.zeros(3, np.int64)
+        self._ring = np.zeros((3, cap, 5))
+        self._ring_n = np.zeros(3, np.int64)
+        self._pre = np.zeros((3, _SEG))
+        self._post = np.zeros((3, _SEG))
+        self._post_on = np.zeros(3, np.bool_)
+        self._last = np.full(3, np.nan)
+
+    def process(self, t_s, dc_m_s2, rate_rad_s, ok, dc_var):
+        """Rates (M, 3) and reason bits (M,) for rows with per-disc DC level, disc rate, usability and
+        DC variance (each (M, 3))."""
+        m = len(t_s)
+        omega = np.full((m, 3), np.nan)
+        reason = np.zeros(m, np.uint32)
+        if m == 0:
+            return omega, reason
+        p = self.params
+        _rate_kernel(np.ascontiguousarray(t_s, np.float64), np.ascontiguousarray(dc_m_s2, np.float64),
+                     np.ascontiguousarray(rate_rad_s, np.float64), np.ascontiguousarray(ok, np.bool_),
+                     np.ascontiguousarray(dc_var, np.float64), self.radius, p.calibration_s, p.reversal,
+                     p.reversal_average_s, p.reversal_max_gap_s, self._sf, self._cal, self._cal_t,
+                     self._cal_b, self._cal_n, self._pol, self._ring, self._ring_n, self._pre, self._post,
+                     self._post_on, self._last, omega, reason)
+        return omega, reason
+
+    def bias_m_s2(self, t_s: float) -> np.ndarray:
+        """Current bias model of each disc at t_s (NaN where none is known)."""
+        return np.array([_bias_at(self._cal_t, self._cal_b, self._cal_n, d, t_s) if self._cal_n[d] else np.nan
+                         for d in range(3)])

@@ -1,0 +1,105 @@
+"""`strapdown`: the paper's comparison baseline. Three accelerometers fixed along body X, Y, Z
+(the batch's accel columns carry them: `SimBlock.fixed_accel_m_s2`, or /reference/fixed_accel
+in a log); the estimate is the reading itself, optionally averaged over intervals of 1/rate_hz.
+Bias and drift go straight into the estimate: that is the point of the comparison. No rate."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
+
+from .base import Estimator
+from .estimates import Estimates
+from .flags import Invalid
+from .params import param
+
+_SAT = np.uint32(Invalid.SATURATED)
+_GAP = np.uint32(Invalid.GAP)
+
+
+@dataclass(frozen=True)
+class StrapdownParams:
+    rate_hz: float | None = param(
+        None, "average the readings over intervals of 1/rate_hz s (none: one estimate per sample)", gt=0)
+    saturation_fraction: float = param(
+        0.98, "a reading at or beyond this fraction of the full scale counts as saturated", gt=0, le=1)
+    max_gap_s: float | None = param(
+        None, "time step counted as a gap (none: 2.5 sample periods, or 0.5 s for quarter-turn sampling)", gt=0)
+
+
+@numba.njit(cache=True)
+def _bins(t, y, seq, rate_hz, sat_level, gap_s, st, flag, acc, out_t, out_y, out_flag):
+    """Average rows per interval [k, k+1) / rate_hz; st = [bin, started, t_prev, seq_prev], flag (1,),
+    acc = [n, sum t, sum y x3]. Returns the number of closed intervals written."""
+    m = 0
+    for i in range(t.shape[0]):
+        k = np.floor(t[i] * rate_hz)
+        if st[1] and k != st[0]:
+            out_t[m] = acc[1] / acc[0]
+            for c in range(3):
+                out_y[m, c] = acc[2 + c] / acc[0]
+            out_flag[m] = flag[0]
+            m += 1
+            for c in range(5):
+                acc[c] = 0.0
+            flag[0] = 0
+        if st[1] and (seq[i] - st[3] != 1 or not (t[i] - st[2] > 0.0) or t[i] - st[2] > gap_s) and k == st[0]:
+            flag[0] |= _GAP
+        for c in range(3):
+            if abs(y[i, c]) >= sat_level:
+                flag[0] |= _SAT
+        st[0] = k
+        st[1] = 1.0
+        st[2] = t[i]
+        st[3] = seq[i]
+        acc[0] += 1.0
+        acc[1] += t[i]
+        for c in range(3):
+            acc[2 + c] += y[i, c]
+    return m
+
+
+class StrapdownEstimator(Estimator):
+    name = "strapdown"
+
+    def __init__(self, rig: RigInfo, params: StrapdownParams):
+        self.params = params
+        self._sat = params.saturation_fraction * rig.accel_full_scale_m_s2
+        self._gap = params.max_gap_s if params.max_gap_s is not None else (
+            2.5 / rig.odr_hz if rig.odr_hz > 0 else 0.5)
+        self._st = np.zeros(4)
+        self._flag = np.zeros(1, np.uint32)
+        self._acc = np.zeros(5)
+
+    def update(self, batch: SampleBatch) -> Estimates:
+        n = len(batch)
+        if not n:
+            return Estimates.empty()
+        y = np.ascontiguousarray(batch.accel_m_s2, np.float64)
+        t = np.ascontiguousarray(batch.t_s, np.float64)
+        if self.params.rate_hz is None:
+            sat = (np.abs(y) >= self._sat).any(axis=1)
+            accel = np.where(sat[:, None], np.nan, y)
+            return self._out(t.copy(), accel, np.where(sat, _SAT, np.uint32(0)))
+        out_t, out_y, out_f = np.empty(n), np.empty((n, 3)), np.zeros(n, np.uint32)
+        m = _bins(t, y, np.ascontiguousarray(batch.seq, np.int64), self.params.rate_hz, self._sat, self._gap,
+                  self._st, self._flag, self._acc, out_t, out_y, out_f)
+        return self._out(out_t[:m], out_y[:m], out_f[:m])
+
+    def finish(self) -> Estimates:
+        if self.params.rate_hz is None or self._acc[0] == 0:
+            return Estimates.empty()
+        a = self._acc
+        out = self._out(np.array([a[1] / a[0]]), (a[2:5] / a[0])[None, :], self._flag.copy())
+        self._acc[:] = 0.0
+        return out
+
+    @staticmethod
+    def _out(t, accel, reason) -> Estimates:
+        accel = np.where(reason[:, None] != 0, np.nan, accel)
+        m = len(t)
+        return Estimates(t, accel, np.full((m, 3), np.nan), reason == 0, reason.astype(np.uint32))
