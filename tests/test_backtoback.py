@@ -1,0 +1,103 @@
+"""One back-to-back suite run unchanged over every link the emulator serves (pty, TCP, slcan over
+a pty, python-can virtual): the host driver against the emulated rig in as-fast-as-possible
+mode, every received sample checked against the Simulator's output for the same scene and seed.
+The pty, TCP and slcan cases run `rig mock` as a real subprocess."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers import open_rig
+from mock_hw.emulator import EmulatorConfig
+from mock_hw.model import load_scene
+from mock_hw.serve import virtual_rig
+from mock_support import RigMockProcess, host_stopped_discs, reference_rows, scene_table, wrapped_counts_error, write_scene
+from rigcore.batch import SampleBatch
+
+ODR_HZ = 250.0
+"""Low enough that 10 s of rows cross python-can's slcan client (one byte per read) in seconds."""
+RATES_RAD_S = (90.0, -70.0, 95.0)
+"""Not the scene's initial rates, so the command matters; r w^2 stays inside the 8 g range."""
+FIRST_S, SECOND_S = 4.0, 6.0
+"""Two stream segments: the second must continue exactly where the first stopped."""
+
+
+@pytest.fixture(scope="module")
+def scene_path(tmp_path_factory):
+    return write_scene(tmp_path_factory.mktemp("b2b") / "scene.toml", scene_table(odr_hz=ODR_HZ))
+
+
+@pytest.fixture(params=["pty", "tcp", "slcan", "virtual"])
+def link(request, scene_path, tmp_path):
+    """(spec for open_rig, summary()): the emulator on one link; summary() stops it and returns
+    its final state and event log."""
+    kind = request.param
+    if kind == "virtual":
+        channel = f"b2b-{request.node.name}"
+        emu = virtual_rig(load_scene(scene_path), channel, EmulatorConfig(realtime=False),
+                          unbounded=True).start()
+
+        def summary() -> dict:
+            emu.stop()
+            return emu.emulator.summary()
+
+        yield f"can:virtual:{channel}", summary
+        return
+    args = {"pty": ["--pty"], "tcp": ["--tcp", "127.0.0.1:0"], "slcan": ["--slcan-pty"]}[kind]
+    proc = RigMockProcess(scene_path, [*args, "--fast"], tmp_path / "mock.json")
+    spec = f"can:slcan:{proc.url}?sleep_after_open=0" if kind == "slcan" else proc.url
+    result = {}
+
+    def summary() -> dict:
+        rc, result["summary"], err = proc.stop()
+        assert rc == 0, err
+        return result["summary"]
+
+    try:
+        yield spec, summary
+    finally:
+        if proc.proc.poll() is None:
+            proc.proc.kill()
+            proc.proc.wait()
+
+
+def _collect(rig, n_rows: int) -> list[SampleBatch]:
+    got, n = [], 0
+    for batch in rig.batches():
+        got.append(batch)
+        n += len(batch)
+        if n >= n_rows:
+            break
+    return got
+
+
+def test_identify_stream_every_sample_stop(link, scene_path):
+    spec, summary = link
+    n1, n2 = int(FIRST_S * ODR_HZ), int(SECOND_S * ODR_HZ)
+    with open_rig(spec) as rig:
+        assert rig.identify() == reference_rows(scene_path, 0)[1]
+        rig.set_speeds(RATES_RAD_S)
+        rig.start_stream()
+        first = _collect(rig, n1)
+        rig.stop_stream()
+        first += list(rig.batches())  # the rows sent before the rig acknowledged the stop
+        rig.start_stream()
+        second = _collect(rig, n2)
+        rig.stop_stream()
+        second += list(rig.batches())
+        stats = rig.stats
+    got = SampleBatch.concat(first + second)
+    n = len(got)
+    assert n >= n1 + n2
+    assert stats.gaps == 0 and stats.duplicate_rows == 0 and stats.reboots == 0
+    ref, ref_info = reference_rows(scene_path, n, RATES_RAD_S)
+
+    np.testing.assert_array_equal(got.seq, np.arange(n))  # no row skipped or repeated across the stop
+    assert np.max(np.abs(got.t_s - ref.t_s)) <= 0.5e-6
+    lsb = ref_info.accel_lsb_m_s2
+    assert np.max(np.abs(got.accel_m_s2 - ref.accel_m_s2)) <= 0.5 * lsb * (1 + 1e-9)
+    assert np.max(wrapped_counts_error(got.angle_rad, ref.angle_rad, ref_info.encoder_cpr)) <= 0.5 + 1e-6
+    assert np.ptp(ref.accel_m_s2[:, 2]) > 1e3 * lsb  # the rows really differ: the check has teeth
+
+    final = summary()
+    assert host_stopped_discs(final), final["events"][-4:]
