@@ -297,6 +297,12 @@ def _os_reason(exc: BaseException) -> str:
     return getattr(exc, "strerror", None) or str(exc)
 
 
+def _h5_reason(exc: BaseException) -> str:
+    """HDF5's message without its 'Unable to synchronously open file' preamble."""
+    text = str(exc)
+    return text[text.find("(") + 1 : text.rfind(")")] if "(" in text else text
+
+
 # ---------------------------------------------------------------------------------------------
 class LogReader:
     """Reads a log (complete, or left by a killed writer, or being written: opened as SWMR reader)."""
@@ -306,12 +312,16 @@ class LogReader:
         if not self.path.is_file():
             raise LogFormatError(f"{self.path}: no such file")
         try:
-            self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
-        except OSError:
+            self._file = h5py.File(self.path, "r")
+        except (OSError, RuntimeError) as exc:
+            # A file being written (or left by a killed writer) is flagged open-for-write: it opens
+            # as a SWMR reader. Anything else is damage; a SWMR open of a damaged file would retry.
+            if "open for write" not in str(exc):
+                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
             try:
-                self._file = h5py.File(self.path, "r")
-            except OSError as exc:
-                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_os_reason(exc)})") from None
+                self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
+            except (OSError, RuntimeError) as exc2:
+                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_h5_reason(exc2)})") from None
         try:
             self._validate()
         except LogFormatError:
