@@ -31,7 +31,7 @@ from drivers.protocol import (
     StopStream,
     fault_names,
 )
-from drivers.stream import SampleAssembler
+from drivers.stream import SampleAssembler, coalesce
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
@@ -207,6 +207,11 @@ class Rig(ABC):
         """START_STREAM; `batches()` then yields the rows."""
         if self.info is None:
             self.identify()
+        while True:  # what an earlier stream left unread belongs to that stream
+            try:
+                self._batches.get_nowait()
+            except queue.Empty:
+                break
         self._assembler.new_segment()
         self._streaming = True
         try:
@@ -351,8 +356,8 @@ class Rig(ABC):
                     self._batches.put(_END)
                 return
             self._check_link_counters()
-            for frame in frames:
-                self._dispatch(frame.msg)
+            for msg in coalesce([f.msg for f in frames]):
+                self._dispatch(msg)
 
     def _dispatch(self, msg: Message) -> None:
         if isinstance(msg, Samples):

@@ -9,7 +9,7 @@ from rigcore.errors import LinkError
 
 READ_TIMEOUT_S = 0.05
 """Longest a read blocks (bounds the reader thread's shutdown where cancel_read is missing)."""
-SOCKET_CHUNK = 1 << 16
+READ_CHUNK = 1 << 16
 
 
 def one_line(exc: BaseException) -> str:
@@ -20,8 +20,9 @@ class SerialRig(Rig):
     """The protocol's COBS frames over a pyserial port (`serial.serial_for_url`).
 
     Ports are opened exclusively; the baud rate matters only for real UARTs. The reader thread
-    reads whatever is waiting (`read(in_waiting or 1)`); for URL ports (sockets) it reads chunks
-    of up to 64 KiB, as their `in_waiting` only says whether anything is there."""
+    reads whatever is waiting (`read(in_waiting or 1)`, gathering up to 64 KiB while more is
+    waiting); for URL ports (sockets) it reads chunks of up to 64 KiB, as their `in_waiting`
+    only says whether anything is there."""
 
     def __init__(self, url: str, *, baudrate: int = 2_000_000, **rig_kwargs) -> None:
         super().__init__(url, **rig_kwargs)
@@ -50,9 +51,11 @@ class SerialRig(Rig):
     def _receive(self) -> list[Frame]:
         try:
             if self._chunked:
-                data = self._port.read(SOCKET_CHUNK)
+                data = self._port.read(READ_CHUNK)
             else:
                 data = self._port.read(self._port.in_waiting or 1)
+                while len(data) < READ_CHUNK and (waiting := self._port.in_waiting):
+                    data += self._port.read(waiting)  # a pty hands out ~4 KiB a read: gather
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             # pyserial raises TypeError/AttributeError when the port is closed under a read
             raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None

@@ -19,6 +19,31 @@ def _signed32(x: int) -> int:
     return (x + HALF) % WRAP - HALF
 
 
+def coalesce(msgs: list) -> list:
+    """Runs of consecutive SAMPLES messages (each starting where the previous ended) joined into
+    one, other messages kept in place: one vectorised pass per run instead of per frame."""
+    out: list = []
+    run: list[Samples] = []
+
+    def close_run() -> None:
+        if len(run) == 1:
+            out.append(run[0])
+        elif run:
+            out.append(Samples(run[0].first_seq, np.concatenate([m.rows for m in run])))
+        run.clear()
+
+    for m in msgs:
+        if isinstance(m, Samples) and len(m):
+            if run and m.first_seq != (run[-1].first_seq + len(run[-1])) % WRAP:
+                close_run()
+            run.append(m)
+        else:
+            close_run()
+            out.append(m)
+    close_run()
+    return out
+
+
 @dataclass
 class Anomaly:
     """Something in the sample stream worth an event: kind is 'gap', 'duplicate' or 'reboot'."""
