@@ -33,7 +33,7 @@ def simulate_to_log(scene, output: Path, *, overwrite: bool = False, compress: b
     with LogWriter(output, source="sim", attrs=attrs, contents=contents, overwrite=overwrite,
                    compression="lzf" if compress else None, chunk_rows=BLOCK_ROWS,
                    flush_interval_s=float("inf")) as log, \
-            tqdm(total=scene.duration_s, unit="s", unit_scale=True, disable=not progress,
+            tqdm(total=scene.duration_s, unit="s", unit_scale=True, disable=None if progress else True,
                  desc=f"sim {output.name}", leave=False) as bar:
         while True:
             block = sim.next_block(BLOCK_ROWS)
