@@ -454,3 +454,19 @@ axes = "FRD"
     np.testing.assert_allclose(b.truth_omega_rad_s[rows], data[on_grid, 4:7] * flu, atol=1e-6)
     with pytest.raises(Exception, match="covers"):
         sc.with_overrides(duration_s=100.0)
+
+
+def test_quarter_turn_follows_a_rate_command():
+    sim = Simulator(scene("", duration_s=2.0, sampling='"quarter-turn"'))
+    before = sim.next_until(1.0)
+    sim.set_target_rates([-40.0, 10.0, 0.0])
+    after = sim.next_block(10**6)
+    assert np.all(before.samples.t_s < 1.0) and np.all(after.samples.t_s >= 1.0)
+    # from t = 1 the reference angle is 100 - 40 (t - 1): crossings of k pi/2 going down
+    theta = W * 1.0 - 40.0 * (after.samples.t_s - 1.0)
+    k = np.round(theta / (np.pi / 2))
+    np.testing.assert_allclose(theta, k * np.pi / 2, atol=1e-9)
+    np.testing.assert_array_equal(np.diff(k), -1.0)
+    assert k[0] == math.floor(W / (np.pi / 2))
+    np.testing.assert_allclose(after.samples.angle_rad[:, 0], np.mod(k, 4) * np.pi / 2, atol=1e-12)
+    np.testing.assert_array_equal(after.samples.disc_rate_rad_s, np.tile([-40.0, 10.0, 0.0], (len(after), 1)))

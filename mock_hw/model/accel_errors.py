@@ -31,6 +31,10 @@ class AccelErrors:
         self._fs = _col(cfgs, "full_scale_m_s2")
         self._lsb = _col(cfgs, "lsb_m_s2")
         self._temperature = temperature
+        self._on = {name: bool(np.any(v)) for name, v in (
+            ("gain", self._gain != 1.0), ("bias", self._bias), ("drift", self._drift), ("walk", self._walk_sigma),
+            ("noise", self._sigma), ("temp", self._temp_coeff), ("fs", self._fs), ("lsb", self._lsb),
+            ("cross", np.hstack([self._ct, self._cn])))}
         self._noise = IndexedNormals(seed, noise_stream)
         self._walk_z = IndexedNormals(seed, walk_stream)
         self._walk = np.zeros((3, 1))
@@ -40,7 +44,7 @@ class AccelErrors:
     @property
     def cross_axes(self) -> bool:
         """Whether the tangential and normal components are needed."""
-        return bool(np.any(self._ct) or np.any(self._cn))
+        return self._on["cross"]
 
     def apply(self, first_seq: int, t_stamp: np.ndarray, t_sample: np.ndarray, f_u: np.ndarray,
               f_t: np.ndarray | None = None, f_n: np.ndarray | None = None) -> np.ndarray:
@@ -50,32 +54,33 @@ class AccelErrors:
             raise ValueError(f"samples must be generated in order: expected {self._next_seq}, got {first_seq}")
         n = t_stamp.size
         self._next_seq += n
+        on = self._on
         y = f_u
-        if self.cross_axes:
+        if on["cross"]:
             y = y + self._ct * f_t + self._cn * f_n
-        if np.any(self._gain != 1.0):
+        if on["gain"]:
             y = self._gain * y
         else:
             y = y.copy()
-        if np.any(self._bias):
+        if on["bias"]:
             y += self._bias
-        if np.any(self._drift):
+        if on["drift"]:
             y += self._drift * t_sample
-        if np.any(self._temp_coeff):
+        if on["temp"]:
             temp = self._temperature
             y += self._temp_coeff * (temp.at(t_sample) - temp.start_degc)
-        if np.any(self._walk_sigma) and n:
+        if on["walk"] and n:
             dt = np.diff(t_stamp, prepend=self._walk_t)
             inc = self._walk_sigma * np.sqrt(np.maximum(dt, 0.0)) * self._walk_z.take(first_seq, n).T
             walk = np.cumsum(np.concatenate([self._walk, inc], axis=1), axis=1)[:, 1:]
             self._walk, self._walk_t = walk[:, -1:].copy(), float(t_stamp[-1])
             y += walk
-        if np.any(self._sigma) and n:
+        if on["noise"] and n:
             y += self._sigma * self._noise.take(first_seq, n).T
-        if np.any(self._fs):
+        if on["fs"]:
             fs = np.where(self._fs > 0, self._fs, np.inf)
             np.clip(y, -fs, fs, out=y)
-        if np.any(self._lsb):
+        if on["lsb"]:
             lsb = np.where(self._lsb > 0, self._lsb, 1.0)
             y = np.where(self._lsb > 0, np.round(y / lsb) * lsb, y)
         return y

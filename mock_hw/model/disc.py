@@ -87,24 +87,38 @@ class DiscModel:
         th, w, _, r = self._nominal(np.array([t_s]))
         return float(th[0]), float(w[0]), 0.0 if r is None else float(r[0])
 
+    def _segment_params(self, t):
+        """Per-time segment parameters: Python floats if one segment covers all of t, else arrays."""
+        table = self._table()
+        ts = table[0]
+        if ts.size > 1 and t.size:
+            k_lo, k_hi = np.searchsorted(ts, [t.min(), t.max()], side="right") - 1
+            if k_lo != k_hi:
+                k = np.maximum(np.searchsorted(ts, t, side="right") - 1, 0)
+                return tuple(col[k] for col in table)
+            k = max(int(k_lo), 0)
+        else:
+            k = 0
+        return tuple(float(col[k]) for col in table)
+
     def _nominal(self, t):
         """Nominal angle, rate, rate derivative and the fixed-frequency ripple integral at t."""
-        ts, th0, w0, W, tau, r0 = self._table()
-        if ts.size == 1:
-            k = 0
-        else:
-            k = np.maximum(np.searchsorted(ts, t, side="right") - 1, 0)
-        ts, th0, w0, W, tau, r0 = ts[k], th0[k], w0[k], W[k], tau[k], r0[k]
+        ts, th0, w0, W, tau, r0 = self._segment_params(t)
         s = t - ts
-        d = np.where(tau > 0, w0 - W, 0.0)
-        tau_safe = np.where(tau > 0, tau, 1.0)
-        if np.any(d != 0):
+        if isinstance(ts, float):
+            d, tau_safe = (w0 - W, tau) if tau > 0 else (0.0, 1.0)
+            spinning_up = d != 0.0
+        else:
+            d = np.where(tau > 0, w0 - W, 0.0)
+            tau_safe = np.where(tau > 0, tau, 1.0)
+            spinning_up = bool(np.any(d != 0))
+        if spinning_up:
             e = np.exp(-s / tau_safe)
             rate = W + d * e
             theta = th0 + W * s - d * tau_safe * np.expm1(-s / tau_safe)
             rate_dot = -d / tau_safe * e
         else:
-            rate = np.broadcast_to(W, s.shape).astype(float)
+            rate = np.full(s.shape, W) if isinstance(W, float) else W.copy()
             theta = th0 + W * s
             rate_dot = np.zeros(s.shape)
         ripple = None

@@ -15,6 +15,8 @@ import numpy as np
 from .disc import DiscModel
 
 GRID_S = 1.0 / 1024.0
+LOOKAHEAD_S = 0.25
+"""Crossings are searched at least this far ahead (amortises small requests)."""
 NEWTON_STEPS = 8
 QUARTER = 0.5 * math.pi
 
@@ -55,11 +57,11 @@ class QuarterTurnClock:
         return (self._disc.at(t).theta - self._delta) / QUARTER
 
     def _search(self, t_stop: float) -> None:
-        """Find all crossings in [searched_to, t_stop rounded up to the grid)."""
+        """Find all crossings from searched_to up to t_stop (or the look-ahead), rounded up to the grid."""
         a = self._searched_to
-        b = math.ceil(t_stop / GRID_S) * GRID_S
-        if b <= a:
+        if t_stop <= a:
             return
+        b = math.ceil(max(t_stop, a + LOOKAHEAD_S) / GRID_S) * GRID_S
         k0 = math.floor(a / GRID_S) + 1
         k1 = math.floor(b / GRID_S)
         edges = np.concatenate([[a], np.arange(k0, k1 + 1) * GRID_S, self._disc.breakpoints(a, b)])
