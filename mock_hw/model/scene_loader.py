@@ -316,7 +316,7 @@ def _read_motion(t: _Table, base_dir: Path):
         if isinstance(default, tuple):
             values[f.name] = t.vec3(f.name, default)
         elif isinstance(default, int):
-            values[f.name] = t.integer(f.name, default, minimum=1)
+            values[f.name] = t.integer(f.name, default, minimum=0 if f.name.startswith("gust") else 1)
         else:
             nonneg = kind == "quadcopter" or f.name.endswith("_freq_hz")
             values[f.name] = t.number(f.name, default, minimum=0.0 if nonneg else None)
