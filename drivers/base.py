@@ -156,21 +156,23 @@ class Rig(ABC):
         if self._closed:
             return
         self._closed = True
-        for msg in (SetSpeed((0.0, 0.0, 0.0)), StopStream()):
-            if self._link_error is not None:
-                break
-            try:
-                self._command(msg, Ack)
-            except (LinkError, RigRefused) as exc:
-                self._event("close_failed", f"{type(msg).__name__}: {exc}")
-        self._streaming = False
-        self._batches.put(_END)
-        self._closing.set()
-        if self._heartbeat is not None:
-            self._heartbeat.join()
-        self._close_transport()
-        if self._reader is not None:
-            self._reader.join()
+        try:
+            for msg in (SetSpeed((0.0, 0.0, 0.0)), StopStream()):
+                if self._link_error is not None:
+                    break
+                try:
+                    self._command(msg, Ack)
+                except (LinkError, RigRefused) as exc:
+                    self._event("close_failed", f"{type(msg).__name__}: {exc}")
+        finally:
+            self._streaming = False
+            self._batches.put(_END)
+            self._closing.set()
+            if self._heartbeat is not None:
+                self._heartbeat.join()
+            self._close_transport()
+            if self._reader is not None:
+                self._reader.join()
 
     # --- commands -----------------------------------------------------------------------------
 

@@ -246,3 +246,25 @@ def test_refused_socket_is_a_link_error():
         port = s.getsockname()[1]  # bound, not listening: connections are refused
         with pytest.raises(LinkError, match="cannot open"):
             open_rig(f"socket://127.0.0.1:{port}")
+
+
+def test_close_still_stops_the_stream_when_the_rig_refuses_the_stop_speeds():
+    script = [(Hello(), [info_reply(RIG)]),
+              (SetSpeed((0.0, 0.0, 0.0)), [nak(ErrorCode.WRONG_STATE, "in FAULT")]),
+              (StopStream(), [ack()])]
+    with PtyPeer(script) as peer:
+        with serial_rig(peer) as rig:
+            rig.identify()
+        peer.check()
+    assert [e.kind for e in rig.events] == ["close_failed"] and "in FAULT" in rig.events[0].detail
+
+
+def test_a_rig_speaking_another_protocol_version_is_refused():
+    import dataclasses
+
+    other = dataclasses.replace(RIG, protocol_version=2)
+    with PtyPeer([(Hello(), [info_reply(other)]), *CLOSE]) as peer:
+        with serial_rig(peer) as rig:
+            with pytest.raises(RigRefused, match="protocol version 2, this host 1"):
+                rig.identify()
+        peer.check()
