@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .motion import Motion, MotionState
 from .scene import ReplayMotion
@@ -46,6 +45,8 @@ class ReplayMotionSource(Motion):
         self._t0 = t[0] + cfg.start_s
         self._t_end = t[-1] - self._t0
         self._t_begin = t[0] - self._t0
+        from scipy.interpolate import CubicSpline  # imported here: slow to import, needed only by replays
+
         self._accel = CubicSpline(t - self._t0, acc, axis=0)
         self._gyro = CubicSpline(t - self._t0, gyro, axis=0)
         self._dgyro = self._gyro.derivative()
