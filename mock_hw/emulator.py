@@ -89,6 +89,8 @@ class Emulator:
         self._next_tick = self._t0
         self._stall_until: float | None = None
         self._held: list[Message] = []
+        self.link_ended = threading.Event()
+        """Set each time a host's link ends (for in-process users that must know; never cleared here)."""
 
     # --- the loop ------------------------------------------------------------------------------
     def serve(self, stop: threading.Event) -> None:
@@ -145,6 +147,7 @@ class Emulator:
             self._stall_until = None
             link.discard_output()
             link.close()
+            self.link_ended.set()
         if reopen:
             self.transport.reopen(self._on_new_url)
 

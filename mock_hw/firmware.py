@@ -141,7 +141,7 @@ class Firmware:
         if not all(math.isfinite(r) and abs(r) <= limit for r in rates):
             return Nak(seq, MsgType.SET_SPEED, ErrorCode.SPEED_OUT_OF_RANGE,
                        f"|rate| must be <= {limit:g} rad/s, got {', '.join(f'{r:g}' for r in rates)}")
-        if self.state == State.FAULT:
+        if self.state == State.FAULT and any(rates):  # stopping is always allowed
             return Nak(seq, MsgType.SET_SPEED, ErrorCode.WRONG_STATE,
                        f"in FAULT ({self.reason}): send HELLO first")
         self._command_rates(rates)

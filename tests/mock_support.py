@@ -84,7 +84,7 @@ class RawSerial:
         self.port.write(data)
 
     def _poll(self) -> None:
-        self._pending += self.decoder.feed(self.port.read(max(1, self.port.in_waiting)))
+        self._pending += self.decoder.feed(self.port.read(max(4096, self.port.in_waiting)))
 
     def next(self, want, timeout_s: float = REPLY_TIMEOUT_S) -> Frame:
         """The next received frame for which want(frame) holds (others are skipped)."""
@@ -102,15 +102,15 @@ class RawSerial:
 
 
 class RawCan:
-    """The CAN mapping by hand on a python-can bus (slcan or virtual)."""
+    """The CAN mapping by hand on a python-can bus (slcan or virtual). Received frames are seen
+    two ways: decoded (`next`) and raw (`next_raw`), each in arrival order."""
 
     def __init__(self, bus: can.BusABC) -> None:
         self.bus = bus
         self.decoder = CanDecoder(batch_rows=1)
         self.seq = 0
-        self.frames: list[can.Message] = []
-        """Every frame received, in order."""
         self._pending: list[Frame] = []
+        self._raw: list[can.Message] = []
 
     def send(self, msg: Message) -> int:
         seq = self.seq
@@ -122,18 +122,33 @@ class RawCan:
     def send_frame(self, can_id: int, data: bytes) -> None:
         self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
+    def _poll(self) -> None:
+        m = self.bus.recv(0.02)
+        if m is not None:
+            self._raw.append(m)
+            self._pending += self.decoder.feed(m.arbitration_id, bytes(m.data))
+
     def next(self, want, timeout_s: float = REPLY_TIMEOUT_S) -> Frame:
+        """The next decoded message for which want(frame) holds (others are skipped)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             while self._pending:
                 f = self._pending.pop(0)
                 if want(f):
                     return f
-            m = self.bus.recv(0.02)
-            if m is not None:
-                self.frames.append(m)
-                self._pending += self.decoder.feed(m.arbitration_id, bytes(m.data))
+            self._poll()
         raise AssertionError("no such frame from the rig")
+
+    def next_raw(self, ids: set[int], timeout_s: float = REPLY_TIMEOUT_S) -> can.Message:
+        """The next received CAN frame with an id in `ids` (others are skipped)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            while self._raw:
+                m = self._raw.pop(0)
+                if m.arbitration_id in ids:
+                    return m
+            self._poll()
+        raise AssertionError("no such CAN frame from the rig")
 
     def close(self) -> None:
         self.bus.shutdown()

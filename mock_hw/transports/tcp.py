@@ -24,6 +24,11 @@ def parse_host_port(text: str, option: str = "--tcp") -> tuple[str, int]:
     return host.strip("[]") or "127.0.0.1", port_n
 
 
+SEND_BUFFER_BYTES = 256 * 1024
+"""Kernel send buffer of a client's socket: bounds how far the model runs ahead of the host in
+as-fast-as-possible mode (autotuned buffers grow to megabytes)."""
+
+
 class TcpTransport(Transport):
     """`--tcp HOST:PORT`; `url` is `socket://HOST:PORT` with the port actually bound."""
 
@@ -53,6 +58,7 @@ class TcpTransport(Transport):
             return None
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
         return FdByteLink(conn.fileno(), conn.recv, conn.send, on_close=conn.close)
 
     def close(self) -> None:

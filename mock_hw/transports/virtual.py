@@ -26,9 +26,15 @@ class VirtualLink(Link):
         self._bus = bus
         self._rx: list[can.Message] = []
         self._out = CanOutbox()
+        self._hosts = self._all_peers()
+        """The buses on the channel when this host connected: the link ends when all have left
+        (a bus opened later is the next host, not this one)."""
+
+    def _all_peers(self) -> list:
+        return [q for q in self._bus.channel if q is not self._bus.queue]
 
     def _peers(self) -> list:
-        return [q for q in self._bus.channel if q is not self._bus.queue]
+        return [q for q in self._all_peers() if any(q is h for h in self._hosts)]
 
     def wait(self, timeout_s: float) -> None:
         if self._out:
