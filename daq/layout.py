@@ -120,6 +120,28 @@ class _Table:
             self.group[name].flush()
 
 
+class _ClosesOnExit:
+    """Context manager: a clean exit closes (the file is complete), an exception aborts."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _write_root_attrs(f: h5py.File, format_name: str, attrs: dict[str, Any]) -> None:
+    f.attrs["format"] = format_name
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["software_version"] = software_version()
+    f.attrs["created_unix_s"] = time.time()
+    for key, value in attrs.items():
+        f.attrs[key] = _json_attr(value)
+
+
 @dataclass(frozen=True)
 class LogContents:
     """Which optional groups a log carries."""
@@ -129,7 +151,7 @@ class LogContents:
     estimate_methods: tuple[str, ...] = ()
 
 
-class LogWriter:
+class LogWriter(_ClosesOnExit):
     """Writes one log. Use as a context manager; `close()` marks the file complete.
 
     With `overwrite`, an existing file is only replaced once the new one is complete (written
@@ -161,14 +183,9 @@ class LogWriter:
         except (OSError, FileExistsError) as exc:
             raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
         f = self._file
-        f.attrs["format"] = FORMAT_NAME
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["software_version"] = software_version()
+        _write_root_attrs(f, FORMAT_NAME, attrs)
         f.attrs["source"] = source
-        f.attrs["created_unix_s"] = time.time()
         f.attrs["complete"] = False
-        for key, value in attrs.items():
-            f.attrs[key] = _json_attr(value)
         self._tables = {"samples": _Table(f.create_group("samples"), _SAMPLE_COLUMNS, chunk_rows, compression)}
         self._tables["batches"] = _Table(f.create_group("batches"), _BATCH_COLUMNS, 1024, compression)
         self._tables["events"] = _Table(f.create_group("events"), _EVENT_COLUMNS, 256, None)
@@ -282,15 +299,6 @@ class LogWriter:
         """Abort and delete the output: for errors that make the file worthless (e.g. a bad option)."""
         self.abort()
         self._write_path.unlink(missing_ok=True)
-
-    def __enter__(self) -> "LogWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 
 
 def _os_reason(exc: BaseException) -> str:
@@ -466,7 +474,7 @@ class LogReader:
         self.close()
 
 
-class EstimatesWriter:
+class EstimatesWriter(_ClosesOnExit):
     """A reprocessing output file: /estimates/<method>/... streamed in, no samples. The file
     appears under its name only once complete (written under a temporary name, then renamed)."""
 
@@ -481,12 +489,7 @@ class EstimatesWriter:
         except OSError as exc:
             raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
         f = self._file
-        f.attrs["format"] = ESTIMATES_FORMAT_NAME
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["software_version"] = software_version()
-        f.attrs["created_unix_s"] = time.time()
-        for key, value in attrs.items():
-            f.attrs[key] = _json_attr(value)
+        _write_root_attrs(f, ESTIMATES_FORMAT_NAME, attrs)
         est = f.create_group("estimates")
         self._tables = {m: _Table(est.create_group(m), _ESTIMATE_COLUMNS, 4096, "lzf") for m in methods}
 
@@ -512,11 +515,3 @@ class EstimatesWriter:
         self._file.close()
         self._tmp.unlink(missing_ok=True)
 
-    def __enter__(self) -> "EstimatesWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
