@@ -91,6 +91,7 @@ class Emulator:
         self._held: list[Message] = []
         self.link_ended = threading.Event()
         """Set each time a host's link ends (for in-process users that must know; never cleared here)."""
+        self._log("boot", realtime=config.realtime)
 
     # --- the loop ------------------------------------------------------------------------------
     def serve(self, stop: threading.Event) -> None:

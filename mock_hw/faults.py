@@ -97,6 +97,8 @@ class FaultCounters:
     sample_rows_dropped: int = 0
     """Rows inside dropped SAMPLES frames."""
     sample_rows_duplicated: int = 0
+    sample_rows_corrupted: int = 0
+    """Rows inside SAMPLES frames sent with a flipped bit (counted once per corrupted copy)."""
     stalls: int = 0
     reboots: int = 0
     disconnects: int = 0
@@ -143,6 +145,7 @@ class FaultInjector:
             copies.append(frame)
         if cfg.bit_error_rate > 0:
             copies = [self._flip_bits(f, rng, cls) for f in copies]
+            c.sample_rows_corrupted += rows * sum(f is not frame for f in copies)
         return copies
 
     def _flip_bits(self, frame: bytes, rng: np.random.Generator, cls: str) -> bytes:
