@@ -515,3 +515,24 @@ class EstimatesWriter(_ClosesOnExit):
         self._file.close()
         self._tmp.unlink(missing_ok=True)
 
+
+
+def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray]:
+    """The /estimates/<method> columns (t, accel, omega, valid, reason) of a reprocessing output
+    (format rig-estimates); LogFormatError if the file is not one or lacks the method."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
+    with f:
+        if f.attrs.get("format") != ESTIMATES_FORMAT_NAME:
+            raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
+        key = f"estimates/{method}"
+        if key not in f:
+            raise LogFormatError(f"{path}: has no /{key}")
+        g = f[key]
+        n = min(g[c].shape[0] for c in _ESTIMATE_COLUMNS)
+        return {c: g[c][:n] for c in _ESTIMATE_COLUMNS}
