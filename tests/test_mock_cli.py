@@ -1,0 +1,120 @@
+"""`rig mock` as a user runs it: user mistakes are one line and exit 2; the first stdout line is
+what to open; SIGINT/SIGTERM stop the discs and exit 0; real-time pacing; a pty disconnect
+announces the next pty on the next stdout line."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import serial
+
+from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream
+from mock_support import REPO, RawSerial, RigMockProcess, reference_rows, scene_table, write_scene
+
+
+@pytest.fixture
+def scene_path(tmp_path):
+    return write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0, duration_s=5.0))
+
+
+def rig_mock(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "daq.cli", "mock", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def one_line_error(p: subprocess.CompletedProcess, *needles: str) -> None:
+    assert p.returncode == 2 and p.stdout == ""
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(n in lines[0] for n in needles), p.stderr
+
+
+def test_missing_scene_is_one_line_exit_2(tmp_path):
+    one_line_error(rig_mock("--scene", str(tmp_path / "nope.toml")), "nope.toml")
+
+
+def test_bad_scene_key_is_one_line_exit_2(tmp_path):
+    bad = write_scene(tmp_path / "bad.toml", {**scene_table(), "rig": {"sampling": -5.0}})
+    one_line_error(rig_mock("--scene", str(bad)), "bad.toml", "sampling")
+
+
+def test_bad_faults_key_is_one_line_exit_2(tmp_path):
+    bad = write_scene(tmp_path / "f.toml", faults={"drop_rat": 0.1})
+    one_line_error(rig_mock("--scene", str(bad)), "f.toml", "faults.drop_rat")
+    bad = write_scene(tmp_path / "g.toml", faults={"drop_rate": 3})
+    one_line_error(rig_mock("--scene", str(bad)), "g.toml", "faults.drop_rate")
+
+
+@pytest.mark.parametrize("args, needle", [(["--drop-rate", "1.5"], "--drop-rate"),
+                                          (["--stall-at", "1"], "--stall-ms"),
+                                          (["--tcp", "localhost:http"], "--tcp")])
+def test_bad_option_is_one_line_exit_2(scene_path, args, needle):
+    one_line_error(rig_mock("--scene", str(scene_path), *args), needle)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_discs_closes_pty_and_exits_0(scene_path, tmp_path, sig):
+    mock = RigMockProcess(scene_path, ["--pty", "--realtime"], tmp_path / "log.json")
+    c = RawSerial(mock.url)
+    c.send(Hello())
+    c.next(lambda f: isinstance(f.msg, Info))
+    c.send(SetSpeed((30.0, 40.0, 50.0)))
+    c.send(StartStream())
+    c.next(lambda f: isinstance(f.msg, Samples))
+    mock.proc.send_signal(sig)  # while the host still has the discs spinning and the stream on
+    _, err = mock.proc.communicate(timeout=30)
+    assert mock.proc.returncode == 0, err
+    c.close()
+    s = json.loads(mock.log.read_text())
+    stop = next(e for e in s["events"] if e["what"] == "stop requested")
+    assert stop["detail"]["targets_rad_s"] == [30.0, 40.0, 50.0] and stop["detail"]["streaming"]
+    assert s["discs_stopped"] and s["state"] != "STREAMING"
+    assert "discs stopped" in err.strip().splitlines()[-1]
+    assert not os.path.exists(mock.url)
+
+
+def test_realtime_rows_come_as_wall_time_passes_and_are_the_simulators(scene_path, tmp_path):
+    mock = RigMockProcess(scene_path, ["--pty", "--realtime"], tmp_path / "log.json")
+    c = RawSerial(mock.url)
+    c.send(Hello())
+    c.send(StartStream())
+    got = []
+    while sum(len(m) for _, m in got) < 300:
+        msg = c.next(lambda f: isinstance(f.msg, Samples)).msg
+        got.append((time.time(), msg))
+    c.close()
+    rc, s, err = mock.stop()
+    assert rc == 0, err
+    boot = next(e for e in s["events"] if e["what"] == "boot")["t_wall_s"]
+    for t_recv, m in got:  # a row is never sent before its model time has come
+        assert t_recv >= boot + m.t_us[-1] / 1e6 - 1e-3
+    seq = np.concatenate([m.first_seq + np.arange(len(m)) for _, m in got])
+    rows = np.concatenate([m.rows for _, m in got])
+    np.testing.assert_array_equal(np.diff(seq), 1)
+    ref, info = reference_rows(scene_path, int(seq[-1]) + 1)
+    np.testing.assert_array_equal(rows["t_us"], np.rint(ref.t_s[seq] * 1e6))
+    assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[seq])) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
+
+
+def test_pty_disconnect_announces_a_new_pty_on_the_next_line(scene_path, tmp_path):
+    mock = RigMockProcess(scene_path, ["--pty", "--fast", "--disconnect-at", "0.5"], tmp_path / "log.json")
+    c = RawSerial(mock.url)
+    c.send(Hello())
+    c.send(StartStream())
+    with pytest.raises(serial.SerialException):
+        while True:
+            c.next(lambda f: isinstance(f.msg, Samples))
+    c.close()
+    new_url = mock.proc.stdout.readline().strip()  # the kernel may hand out the same number again
+    assert new_url.startswith("/dev/")
+    c2 = RawSerial(new_url)
+    c2.send(Hello())
+    assert isinstance(c2.next(lambda f: isinstance(f.msg, Info)).msg, Info)
+    c2.close()
+    rc, s, err = mock.stop()
+    assert rc == 0 and s["injected"]["disconnects"] == 1 and s["clients"] == 2
