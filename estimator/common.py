@@ -40,6 +40,12 @@ class RateParams:
     reversal: bool = param(True, "recalibrate each disc's bias at every spin reversal it makes")
     reversal_average_s: float = param(
         0.5, "DC levels are averaged over this long on each side of a reversal", gt=0)
+    reversal_steady_m_s2: float = param(
+        0.003, "a reversal is not used if either side's DC level strays from a straight line by more "
+               "than this RMS (beyond 3 times its noise)", ge=0)
+    reversal_reject_m_s2: float = param(
+        0.05, "a reversal whose bias differs from the current bias model by more than this waits for "
+              "the next reversal to confirm it", gt=0)
     reversal_max_gap_s: float = param(
         2.0, "longest time between the last DC before and the first after a reversal", gt=0)
     bias_fit_points: int = param(

@@ -32,6 +32,8 @@ class DemodParams(ValidityParams, RateParams):
     window_turns: int = param(4, "window length in whole turns of each disc", ge=1, le=10000)
     rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
     harmonics_2w: bool = param(False, "also fit cos 2 theta, sin 2 theta (cross-axis rate terms)")
+    trend: bool = param(True, "also fit tau cos theta, tau sin theta: acceleration changing linearly "
+                              "across the window (keeps dA/dt out of the DC level and so the rate)")
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
 
@@ -45,7 +47,10 @@ class DemodEstimator(Estimator):
         self.max_window_s = params.window_turns * 2.0 * math.pi / params.min_rate_rad_s
         self._hist = History(self.max_window_s, params.saturation_level_m_s2(rig), params.gap_s(rig))
         self._gap_s = params.gap_s(rig)
-        self._acc = np.zeros((3, lsq.n_terms(params.harmonics_2w)))
+        self._design = lsq.make_design(params.harmonics_2w, params.trend)
+        self._block = lsq.block_rows(rig.odr_hz, rig.max_rate_rad_s)
+        self._acc = np.zeros((3, len(self._design.term_k)))
+        self._anchor = np.zeros(1)
         self._grid = OutputGrid(params.rate_hz)
         self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
         self._last_half_s = np.nan
@@ -56,12 +61,14 @@ class DemodEstimator(Estimator):
         h = self._hist
         p = self.params
         n = len(batch)
+        dz = self._design
         sums = np.empty((n, 3, self._acc.shape[1]))
-        first_abs = h.abs0 + len(h)
-        lsq.running_sums(np.ascontiguousarray(batch.angle_rad, np.float64),
-                         np.ascontiguousarray(batch.accel_m_s2, np.float64),
-                         first_abs, self._acc, p.harmonics_2w, sums)
-        h.append(batch, sums=sums)
+        anchors = np.empty(n)
+        lsq.running_sums(np.ascontiguousarray(batch.t_s, np.float64),
+                         np.ascontiguousarray(batch.angle_rad, np.float64),
+                         np.ascontiguousarray(batch.accel_m_s2, np.float64), h.abs0 + len(h), self._block,
+                         self._acc, self._anchor, dz.term_k, dz.term_kind, dz.term_n, dz.term_y, sums, anchors)
+        h.append(batch, sums=sums, anchors=anchors)
         t_out = self._grid.take(h.t[0] if h.at_stream_start else None, h.t[-1])
         out = self._estimate(t_out)
         h.trim()
@@ -81,13 +88,15 @@ class DemodEstimator(Estimator):
         in_gap = t_out - h.t[e] > self._gap_s
         flags[in_gap] |= bit(Invalid.GAP)
         usable = flags == 0
+        dz = self._design
         sums = np.empty((m, 3, self._acc.shape[1]))
-        lsq.window_sums(h.extra["sums"], h.abs0, s, e, sums)
-        nb = lsq.n_basis(p.harmonics_2w)
-        coef = np.empty((m, 3, nb))
-        var = np.empty((m, 3, nb))
+        lsq.window_sums(h.extra["sums"], h.extra["anchors"], h.t, h.abs0, self._block, s, e, dz.term_k,
+                        dz.term_lower, sums)
+        coef = np.empty((m, 3, dz.p))
+        var = np.empty((m, 3, dz.p))
         ok = np.empty((m, 3), np.bool_)
-        lsq.fit(sums, e[:, None] - s + 1, p.harmonics_2w, p.noise_var_m2_s4 or 0.0, coef, var, ok)
+        lsq.fit(sums, e[:, None] - s + 1, dz.gram_coef, dz.gram_idx, dz.rhs_idx, dz.yy_idx,
+                p.noise_var_m2_s4 or 0.0, coef, var, ok)
         flags[usable & ~ok] |= bit(Invalid.TOO_FEW_SAMPLES)
         usable &= ok
         coef[~usable] = np.nan

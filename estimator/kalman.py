@@ -43,12 +43,12 @@ NX = 6
 class KalmanParams(ValidityParams, RateParams):
     rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
     accel_process_noise: float = param(
-        0.02, "random-walk intensity of the body acceleration, m/s^2/sqrt(s) (sets the bandwidth)", gt=0)
+        0.3, "random-walk intensity of the body acceleration, m/s^2/sqrt(s) (sets the bandwidth)", gt=0)
     bias_process_noise: float = param(
         0.01, "random-walk intensity of each disc's DC level, m/s^2/sqrt(s)", gt=0)
     noise_var_m2_s4: float = param(0.01, "accelerometer white-noise variance per sample, (m/s^2)^2", gt=0)
     max_accel_std_m_s2: float = param(
-        0.05, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
+        0.1, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
     max_dc_std_m_s2: float = param(
         0.01, "a DC level whose posterior standard deviation exceeds this gives no rate", gt=0)
     steady_turns: float = param(
@@ -57,13 +57,14 @@ class KalmanParams(ValidityParams, RateParams):
 
 
 @numba.njit(cache=True)
-def _record(o, x, p, w, flags, used, out_x, out_var, out_w, out_flags, out_used):
+def _record(o, x, p, w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate):
     for a in range(NX):
         out_x[o, a] = x[a]
         out_var[o, a] = p[a, a]
     for d in range(3):
         out_w[o, d] = w[d]
         out_used[o, d] = used[d]
+        out_gate[o, d] = gate[d] == 1
         used[d] = False
     out_flags[o] = flags[0]
     flags[0] = 0
@@ -72,7 +73,7 @@ def _record(o, x, p, w, flags, used, out_x, out_var, out_w, out_flags, out_used)
 @numba.njit(cache=True)
 def filter_rows(t, accel, angle, rate, gapc, sat_level, radius, qa, qb, noise_var, min_rate, tol,
                 steady_turns, reset_var, x, p, sf, w_ref, gate, last_sign, last_w, flags, used, gap_prev,
-                out_rows, out_x, out_var, out_w, out_flags, out_used):
+                out_rows, out_x, out_var, out_w, out_flags, out_used, out_gate):
     """Filter new rows; record the state after row out_rows[k] (-1: before the first new row).
 
     Carried state: x (6,), p (6, 6), sf = [started, t_prev], w_ref, gate, last_sign, last_w (3,),
@@ -86,7 +87,7 @@ def filter_rows(t, accel, angle, rate, gapc, sat_level, radius, qa, qb, noise_va
     o = 0
     n_out = out_rows.shape[0]
     while o < n_out and out_rows[o] < 0:
-        _record(o, x, p, last_w, flags, used, out_x, out_var, out_w, out_flags, out_used)
+        _record(o, x, p, last_w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate)
         o += 1
     for i in range(t.shape[0]):
         dt = t[i] - sf[1] if sf[0] else 0.0
@@ -157,7 +158,7 @@ def filter_rows(t, accel, angle, rate, gapc, sat_level, radius, qa, qb, noise_va
         sf[0] = 1.0
         sf[1] = t[i]
         while o < n_out and out_rows[o] == i:
-            _record(o, x, p, last_w, flags, used, out_x, out_var, out_w, out_flags, out_used)
+            _record(o, x, p, last_w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate)
             o += 1
 
 
@@ -200,21 +201,22 @@ class KalmanEstimator(Estimator):
         m = len(t_out)
         out_x, out_var = np.empty((m, NX)), np.empty((m, NX))
         out_w, out_flags, out_used = np.empty((m, 3)), np.zeros(m, np.uint32), np.zeros((m, 3), np.bool_)
+        out_gate = np.zeros((m, 3), np.bool_)
         t_end = np.where(e >= 0, h.t[np.maximum(e + first, 0)], self._t_prev)
         filter_rows(h.t[first:], h.accel[first:], h.angle[first:], h.disc_rate[first:], h.gapc[first:],
                     pr.saturation_level_m_s2(self.rig), self.radius, pr.accel_process_noise,
                     pr.bias_process_noise, pr.noise_var_m2_s4, pr.min_rate_rad_s, pr.rate_tolerance,
                     pr.steady_turns, pr.initial_var_m2_s4, self.x, self.p, self._sf, self._w_ref, self._gate,
                     self._last_sign, self._last_w, self._flags, self._used, self._gap_prev,
-                    e.astype(np.int64), out_x, out_var, out_w, out_flags, out_used)
+                    e.astype(np.int64), out_x, out_var, out_w, out_flags, out_used, out_gate)
         self._t_prev = float(h.t[-1])
         h.trim()
-        return self._estimates(t_out, t_end, out_x, out_var, out_w, out_flags, out_used)
+        return self._estimates(t_out, t_end, out_x, out_var, out_w, out_flags, out_used, out_gate)
 
     def finish(self) -> Estimates:
         return Estimates.empty()
 
-    def _estimates(self, t_out, t_end, x, var, w, flags, used) -> Estimates:
+    def _estimates(self, t_out, t_end, x, var, w, flags, used, gate) -> Estimates:
         pr = self.params
         reason = flags.copy()
         in_gap = t_out - t_end > self._gap_s
@@ -225,7 +227,7 @@ class KalmanEstimator(Estimator):
         reason[~conv.all(axis=1)] |= bit(Invalid.NOT_CONVERGED)
         accel[~(conv & axis_seen) | in_gap[:, None]] = np.nan
         dc = x[:, 3:] - self.radius * w * w
-        dc_ok = used & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
+        dc_ok = gate & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
         dc[~dc_ok] = np.nan
         omega, rate_reason = self._rate.process(t_end, dc, w, dc_ok, var[:, 3:])
         return Estimates(t_end, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)

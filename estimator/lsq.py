@@ -1,158 +1,248 @@
-"""Least-squares fit of [cos, sin, 1] (optionally + [cos 2, sin 2]) per disc over windows, from
-block-anchored running sums: O(1) work per sample, and no cancellation however long the run.
+"""Least-squares fit per disc over windows, from block-anchored running sums: O(1) work per
+sample and no cancellation however long the run.
 
-Per sample and disc the running sums hold cos k theta, sin k theta (k = 1..2, or 1..4 with the
-2 theta terms), y, y cos theta, y sin theta (, y cos 2 theta, y sin 2 theta) and y^2. They restart
-at zero every BLOCK samples (counted from the start of the stream), so a window's sum is a
-difference of numbers no larger than one block's sum.
+Basis at the measured angle theta, with tau = time from the window's middle:
+    cos theta, sin theta, 1                     always
+    cos 2 theta, sin 2 theta                    `harmonics_2w` (cross-axis rate terms)
+    tau cos theta, tau sin theta                `trend` (acceleration changing linearly across the
+                                                window: without it d(A)/dt leaks into the DC level
+                                                as much as |dA/dt| / w)
+The normal equations need sums over the window of tau^k times products of these (expanded into
+cos n theta, sin n theta) and of y times each basis function. The running sums restart every
+`block` samples (counted from the start of the stream), with time measured from the block's first
+sample; a window's sums are differences of running sums within each block it covers, moved to
+the window's middle with the binomial theorem.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
 
 import numba
 import numpy as np
 
 from .trig import sincos
 
-BLOCK = 8192
+# a trig factor is (kind, n): kind 0 = cos n theta, 1 = sin n theta; (0, 0) is the constant 1
 
 
-def n_terms(harmonics_2w: bool) -> int:
-    return 14 if harmonics_2w else 8
+def _mul(a, b):
+    """Product of two trig factors as [(coef, factor)]."""
+    (ka, m), (kb, n) = a, b
+    out = []
+
+    def add(c, kind, k):
+        if kind == 1 and k < 0:
+            c, k = -c, -k
+        if kind == 1 and k == 0:
+            return
+        out.append((c, (kind, abs(k))))
+
+    if ka == 0 and kb == 0:
+        add(0.5, 0, m - n)
+        add(0.5, 0, m + n)
+    elif ka == 1 and kb == 1:
+        add(0.5, 0, m - n)
+        add(-0.5, 0, m + n)
+    elif ka == 0 and kb == 1:
+        add(0.5, 1, m + n)
+        add(-0.5, 1, m - n)
+    else:
+        add(0.5, 1, m + n)
+        add(0.5, 1, m - n)
+    merged: dict = {}
+    for c, f in out:
+        merged[f] = merged.get(f, 0.0) + c
+    return [(c, f) for f, c in merged.items() if c != 0.0]
 
 
-def n_basis(harmonics_2w: bool) -> int:
-    return 5 if harmonics_2w else 3
+@dataclass(frozen=True)
+class Design:
+    """Index tables that tell the kernels which running sums to keep and how to build the fit."""
+
+    harmonics_2w: bool
+    trend: bool
+    p: int
+    term_k: np.ndarray
+    """(T,) power of tau of each running-sum term."""
+    term_kind: np.ndarray
+    term_n: np.ndarray
+    term_y: np.ndarray
+    """(T,) 1 if the term is multiplied by the reading y, 2 for y^2."""
+    term_lower: np.ndarray
+    """(T, 2) the same term with tau^(k-1) and tau^(k-2) (-1 where none)."""
+    gram_coef: np.ndarray
+    gram_idx: np.ndarray
+    """(p, p, L) the normal matrix entry (i, j) = sum of coef * term over the L slots (idx -1 unused)."""
+    rhs_idx: np.ndarray
+    yy_idx: int
+
+
+def make_design(harmonics_2w: bool, trend: bool) -> Design:
+    basis = [(0, (0, 1)), (0, (1, 1)), (0, (0, 0))]
+    if harmonics_2w:
+        basis += [(0, (0, 2)), (0, (1, 2))]
+    if trend:
+        basis += [(1, (0, 1)), (1, (1, 1))]
+    p = len(basis)
+    terms: dict = {}
+
+    def term(k, f, y):
+        key = (k, f, y)
+        if key not in terms:
+            for j in range(k):  # translation needs the lower powers of the same factor
+                term(j, f, y)
+            terms[key] = len(terms)
+        return terms[key]
+
+    gram = [[[] for _ in range(p)] for _ in range(p)]
+    for i, (ki, fi) in enumerate(basis):
+        for j, (kj, fj) in enumerate(basis):
+            if j < i:
+                continue
+            for c, f in _mul(fi, fj):
+                gram[i][j].append((c, term(ki + kj, f, 0)))
+    rhs = [term(k, f, 1) for k, f in basis]
+    yy = term(0, (0, 0), 2)
+    order = sorted(terms, key=terms.get)
+    n_t = len(order)
+    lower = -np.ones((n_t, 2), np.int64)
+    for idx, (k, f, y) in enumerate(order):
+        for s in (1, 2):
+            if k - s >= 0:
+                lower[idx, s - 1] = terms[(k - s, f, y)]
+    width = max(len(gram[i][j]) for i in range(p) for j in range(i, p))
+    gcoef = np.zeros((p, p, width))
+    gidx = -np.ones((p, p, width), np.int64)
+    for i in range(p):
+        for j in range(i, p):
+            for s, (c, t) in enumerate(gram[i][j]):
+                gcoef[i, j, s] = gcoef[j, i, s] = c
+                gidx[i, j, s] = gidx[j, i, s] = t
+    return Design(harmonics_2w, trend, p,
+                  np.array([k for k, _, _ in order], np.int64),
+                  np.array([f[0] for _, f, _ in order], np.int64),
+                  np.array([f[1] for _, f, _ in order], np.int64),
+                  np.array([y for _, _, y in order], np.int64),
+                  lower, gcoef, gidx, np.array(rhs, np.int64), yy)
 
 
 @numba.njit(cache=True)
-def running_sums(angle, accel, abs0, acc, h2, out):
-    """out[i, d, :] = sums over the rows of i's block up to i; acc (3, nterm) carries across calls."""
-    nt = acc.shape[1]
-    for i in range(angle.shape[0]):
-        if (abs0 + i) % BLOCK == 0:
+def running_sums(t, angle, accel, abs0, block, acc, anchor, tk, tkind, tn, ty, out, out_anchor):
+    """out[i, d, :] = sums of the terms over the rows of i's block up to i.
+
+    acc (3, T) and anchor (1,) (time of the current block's first row) carry across calls;
+    out_anchor[i] is the anchor of row i's block.
+    """
+    n_t = tk.shape[0]
+    cn = np.empty(5)
+    sn = np.empty(5)
+    for i in range(t.shape[0]):
+        if (abs0 + i) % block == 0:
+            anchor[0] = t[i]
             for d in range(3):
-                for k in range(nt):
+                for k in range(n_t):
                     acc[d, k] = 0.0
+        out_anchor[i] = anchor[0]
+        u = t[i] - anchor[0]
         for d in range(3):
             s1, c1 = sincos(angle[i, d])
+            cn[0] = 1.0
+            sn[0] = 0.0
+            cn[1] = c1
+            sn[1] = s1
+            for m in range(2, 5):
+                cn[m] = cn[m - 1] * c1 - sn[m - 1] * s1
+                sn[m] = sn[m - 1] * c1 + cn[m - 1] * s1
             y = accel[i, d]
-            c2 = (c1 - s1) * (c1 + s1)
-            s2 = 2.0 * c1 * s1
-            a = acc[d]
-            if h2:
-                c3 = c2 * c1 - s2 * s1
-                s3 = s2 * c1 + c2 * s1
-                c4 = c2 * c2 - s2 * s2
-                s4 = 2.0 * c2 * s2
-                a[0] += c1
-                a[1] += s1
-                a[2] += c2
-                a[3] += s2
-                a[4] += c3
-                a[5] += s3
-                a[6] += c4
-                a[7] += s4
-                a[8] += y
-                a[9] += y * c1
-                a[10] += y * s1
-                a[11] += y * c2
-                a[12] += y * s2
-                a[13] += y * y
-            else:
-                a[0] += c1
-                a[1] += s1
-                a[2] += c2
-                a[3] += s2
-                a[4] += y
-                a[5] += y * c1
-                a[6] += y * s1
-                a[7] += y * y
-            for k in range(nt):
-                out[i, d, k] = a[k]
+            for k in range(n_t):
+                v = cn[tn[k]] if tkind[k] == 0 else sn[tn[k]]
+                if tk[k] == 1:
+                    v *= u
+                elif tk[k] == 2:
+                    v *= u * u
+                if ty[k] == 1:
+                    v *= y
+                elif ty[k] == 2:
+                    v *= y * y
+                acc[d, k] += v
+                out[i, d, k] = acc[d, k]
 
 
 @numba.njit(cache=True)
-def window_sums(r, abs0, s, e, out):
-    """out[m, d, :] = sums over rows s[m, d]..e[m] (inclusive) from block-anchored running sums r."""
-    nt = r.shape[2]
+def _add_part(r, d, lo, hi, from_block_start, shift, tk, lower, part, out_row):
+    """Add rows lo..hi (one block) of running sums r, moved by `shift` in time, to out_row."""
+    n_t = tk.shape[0]
+    for k in range(n_t):
+        part[k] = r[hi, d, k]
+        if not from_block_start:
+            part[k] -= r[lo - 1, d, k]
+    for k in range(n_t):
+        v = part[k]
+        if tk[k] == 1:
+            v += shift * part[lower[k, 0]]
+        elif tk[k] == 2:
+            v += 2.0 * shift * part[lower[k, 0]] + shift * shift * part[lower[k, 1]]
+        out_row[k] += v
+
+
+@numba.njit(cache=True)
+def window_sums(r, anchors, t, abs0, block, s, e, tk, lower, out):
+    """out[m, d, :] = term sums over rows s[m, d]..e[m] with tau from the window's middle."""
+    n_t = tk.shape[0]
+    part = np.empty(n_t)
     for m in range(e.shape[0]):
         ei = e[m]
         for d in range(3):
             si = s[m, d]
-            for k in range(nt):
-                out[m, d, k] = r[ei, d, k]
-            bs = (abs0 + si) // BLOCK
-            be = (abs0 + ei) // BLOCK
-            at_block_start = (abs0 + si) % BLOCK == 0
-            if bs == be:
-                if not at_block_start:
-                    for k in range(nt):
-                        out[m, d, k] -= r[si - 1, d, k]
-            else:
-                end = (bs + 1) * BLOCK - 1 - abs0
-                for k in range(nt):
-                    part = r[end, d, k]
-                    if not at_block_start:
-                        part -= r[si - 1, d, k]
-                    out[m, d, k] += part
-                for b in range(bs + 1, be):
-                    end = (b + 1) * BLOCK - 1 - abs0
-                    for k in range(nt):
-                        out[m, d, k] += r[end, d, k]
+            row = out[m, d]
+            for k in range(n_t):
+                row[k] = 0.0
+            tc = 0.5 * (t[si] + t[ei])
+            lo = si
+            while True:
+                b = (abs0 + lo) // block
+                hi = min(ei, (b + 1) * block - 1 - abs0)
+                _add_part(r, d, lo, hi, (abs0 + lo) % block == 0, anchors[lo] - tc, tk, lower, part, row)
+                if hi == ei:
+                    break
+                lo = hi + 1
 
 
 @numba.njit(cache=True)
-def fit(sums, count, h2, noise_var, coef, var, ok):
+def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
     """Solve the normal equations of every window.
 
-    sums (M, 3, nterm), count (M, 3) samples per window. Outputs: coef (M, 3, p) in the order
-    [cos, sin, DC(, cos 2, sin 2)], var (M, 3, p) their variances (noise variance from the
-    residuals unless noise_var > 0), ok (M, 3) False where the fit is under-determined or singular.
+    sums (M, 3, T), count (M, 3) samples per window. Outputs coef (M, 3, p) in the basis order,
+    var (M, 3, p) their variances (noise variance from the residuals unless noise_var > 0), ok
+    (M, 3) False where under-determined or singular.
     """
-    p = 5 if h2 else 3
+    p = gcoef.shape[0]
+    width = gcoef.shape[2]
     g = np.zeros((p, p))
     rhs = np.zeros(p)
     low = np.zeros((p, p))
+    unit = np.zeros(p)
     for m in range(sums.shape[0]):
         for d in range(3):
-            n = float(count[m, d])
             q = sums[m, d]
             ok[m, d] = False
             for k in range(p):
                 coef[m, d, k] = np.nan
                 var[m, d, k] = np.nan
-            if count[m, d] < p + (0 if noise_var > 0 else 1):
+            n = count[m, d]
+            if n < p + (0 if noise_var > 0 else 1):
                 continue
-            if h2:
-                c1, s1, c2, s2, c3, s3, c4, s4 = q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7]
-                rhs[0], rhs[1], rhs[2], rhs[3], rhs[4] = q[9], q[10], q[8], q[11], q[12]
-                yy = q[13]
-            else:
-                c1, s1, c2, s2 = q[0], q[1], q[2], q[3]
-                rhs[0], rhs[1], rhs[2] = q[5], q[6], q[4]
-                yy = q[7]
-            g[0, 0] = 0.5 * (n + c2)
-            g[0, 1] = 0.5 * s2
-            g[1, 1] = 0.5 * (n - c2)
-            g[0, 2] = c1
-            g[1, 2] = s1
-            g[2, 2] = n
-            if h2:
-                g[0, 3] = 0.5 * (c1 + c3)
-                g[0, 4] = 0.5 * (s3 + s1)
-                g[1, 3] = 0.5 * (s3 - s1)
-                g[1, 4] = 0.5 * (c1 - c3)
-                g[2, 3] = c2
-                g[2, 4] = s2
-                g[3, 3] = 0.5 * (n + c4)
-                g[3, 4] = 0.5 * s4
-                g[4, 4] = 0.5 * (n - c4)
             for a in range(p):
-                for b in range(a):
-                    g[a, b] = g[b, a]
-            # Cholesky G = L L^T; a pivot that loses 10 digits means the basis is degenerate
+                rhs[a] = q[rhs_idx[a]]
+                for b in range(p):
+                    acc = 0.0
+                    for w in range(width):
+                        if gidx[a, b, w] >= 0:
+                            acc += gcoef[a, b, w] * q[gidx[a, b, w]]
+                    g[a, b] = acc
             good = True
-            for a in range(p):
+            for a in range(p):  # Cholesky; a pivot that loses 10 digits means a degenerate basis
                 acc = g[a, a]
                 for k in range(a):
                     acc -= low[a, k] * low[a, k]
@@ -171,13 +261,14 @@ def fit(sums, count, h2, noise_var, coef, var, ok):
             if noise_var > 0:
                 s2n = noise_var
             else:
-                rss = yy
+                rss = q[yy_idx]
                 for k in range(p):
                     rss -= beta[k] * rhs[k]
                 s2n = max(rss, 0.0) / (n - p)
             for k in range(p):
                 coef[m, d, k] = beta[k]
-                unit = np.zeros(p)
+                for j in range(p):
+                    unit[j] = 0.0
                 unit[k] = 1.0
                 var[m, d, k] = s2n * _chol_solve(low, unit, p)[k]
             ok[m, d] = True
@@ -198,3 +289,9 @@ def _chol_solve(low, b, p):
             acc -= low[k, a] * x[k]
         x[a] = acc / low[a, a]
     return x
+
+
+def block_rows(odr_hz: float, max_rate_rad_s: float) -> int:
+    """Rows per running-sum block: about one second of data (a power of two, at least 64)."""
+    rows_per_s = odr_hz if odr_hz > 0 else 4.0 * max_rate_rad_s / (2.0 * np.pi)
+    return max(64, 1 << int(np.round(np.log2(max(rows_per_s, 1.0)))))

@@ -10,8 +10,11 @@ The bias comes from calibrations, each a (time, bias) point per disc:
 - at rest (`calibration_s`): b = mean of DC + r w^2 over the first seconds;
 - at a spin reversal (w -> -w'): with the DC levels D1 before and D2 after, averaged over
   `reversal_average_s` each, D1 - D2 = -r (w1 - w2)(w1 + w2 + 2 O), which gives O and then b
-  without knowing b (for w2 = -w1: D1 - D2 = -4 r w1 O). A side whose DC level is not steady
-  (mean squared deviation above 9 times its expected noise) is not used.
+  without knowing b (for w2 = -w1: D1 - D2 = -4 r w1 O). A reversal is not used when either
+  side's DC level strays from a straight line (a drifting bias is fine, a rate step is not) by
+  more than 3 times its noise plus `reversal_steady_m_s2`, nor when its bias differs from the
+  current bias model by more than `reversal_reject_m_s2` (a rate step hidden in the reversal
+  transient) unless the next reversal confirms the new value (the bias really changed).
 Between calibrations the bias is the least-squares line through the latest `bias_fit_points`
 calibrations (so a linear drift is followed).
 """
@@ -25,30 +28,39 @@ from .flags import Invalid
 
 _CAL = np.uint32(Invalid.CALIBRATING)
 _UNCAL = np.uint32(Invalid.UNCALIBRATED)
-# segment sums: n, t, D - Dref, (D - Dref)^2, w, X, var, Dref
-_SEG = 8
+# segment sums: n, sum dt, dt^2, dD, dD^2, dt dD, w, X, var, t_ref, D_ref (dt = t - t_ref, dD = D - D_ref)
+_SEG = 11
 
 
 @numba.njit(cache=True)
 def _seg_add(seg, t, dc, w, x, v):
     if seg[0] == 0.0:
-        seg[7] = dc
-    dd = dc - seg[7]
+        seg[9] = t
+        seg[10] = dc
+    dt = t - seg[9]
+    dd = dc - seg[10]
     seg[0] += 1.0
-    seg[1] += t
-    seg[2] += dd
-    seg[3] += dd * dd
-    seg[4] += w
-    seg[5] += x
-    seg[6] += v
+    seg[1] += dt
+    seg[2] += dt * dt
+    seg[3] += dd
+    seg[4] += dd * dd
+    seg[5] += dt * dd
+    seg[6] += w
+    seg[7] += x
+    seg[8] += v
 
 
 @numba.njit(cache=True)
 def _seg_means(seg):
-    """(n, t, D, msd, w, X, var) of a segment."""
+    """(n, mean t, mean D, mean squared deviation of D from its straight line, mean w, X, var)."""
     n = seg[0]
-    d = seg[2] / n
-    return n, seg[1] / n, seg[7] + d, max(seg[3] / n - d * d, 0.0), seg[4] / n, seg[5] / n, seg[6] / n
+    mt = seg[1] / n
+    md = seg[3] / n
+    stt = seg[2] / n - mt * mt
+    sdd = seg[4] / n - md * md
+    std_ = seg[5] / n - mt * md
+    resid = sdd - (std_ * std_ / stt if stt > 0.0 else 0.0)
+    return n, seg[9] + mt, seg[10] + md, max(resid, 0.0), seg[6] / n, seg[7] / n, seg[8] / n
 
 
 @numba.njit(cache=True)
@@ -86,21 +98,43 @@ def _bias_at(cal_t, cal_b, cal_n, d, t):
 
 
 @numba.njit(cache=True)
-def _calibrate(pre, post, radius, cal_t, cal_b, cal_n, d):
-    n1, t1, d1, msd1, w1, x1, v1 = _seg_means(pre)
-    n2, t2, d2, msd2, w2, x2, v2 = _seg_means(post)
-    if msd1 > 9.0 * v1 + 1e-10 or msd2 > 9.0 * v2 + 1e-10:
+def _accept(cal_t, cal_b, cal_n, pending, d, t, b, reject):
+    """Add a reversal calibration unless it disagrees with the bias model by more than `reject`.
+
+    A disagreeing one is kept pending; if the next one agrees with it rather than with the model,
+    the bias really changed: the model restarts from those two.
+    """
+    if cal_n[d] == 0 or abs(b - _bias_at(cal_t, cal_b, cal_n, d, t)) <= reject:
+        _add_cal(cal_t, cal_b, cal_n, d, t, b)
+        pending[d, 2] = 0.0
         return
-    o = 0.5 * (-(d1 - d2) / (radius * (w1 - w2)) - (w1 + w2))
-    b = 0.5 * (d1 + radius * (w1 + o) ** 2 + x1 + d2 + radius * (w2 + o) ** 2 + x2)
-    _add_cal(cal_t, cal_b, cal_n, d, 0.5 * (t1 + t2), b)
+    if pending[d, 2] != 0.0 and abs(b - pending[d, 1]) <= reject:
+        cal_n[d] = 0
+        _add_cal(cal_t, cal_b, cal_n, d, pending[d, 0], pending[d, 1])
+        _add_cal(cal_t, cal_b, cal_n, d, t, b)
+        pending[d, 2] = 0.0
+        return
+    pending[d, 0] = t
+    pending[d, 1] = b
+    pending[d, 2] = 1.0
 
 
 @numba.njit(cache=True)
-def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s,
-                 sf, cal, cal_t, cal_b, cal_n, pol, ring, ring_n, pre, post, post_on, last_om,
+def _calibrate(pre, post, radius, floor, reject, cal_t, cal_b, cal_n, pending, d):
+    n1, t1, d1, msd1, w1, x1, v1 = _seg_means(pre)
+    n2, t2, d2, msd2, w2, x2, v2 = _seg_means(post)
+    if msd1 > 9.0 * v1 + floor * floor or msd2 > 9.0 * v2 + floor * floor:
+        return
+    o = 0.5 * (-(d1 - d2) / (radius * (w1 - w2)) - (w1 + w2))
+    b = 0.5 * (d1 + radius * (w1 + o) ** 2 + x1 + d2 + radius * (w2 + o) ** 2 + x2)
+    _accept(cal_t, cal_b, cal_n, pending, d, 0.5 * (t1 + t2), b, reject)
+
+
+@numba.njit(cache=True)
+def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, floor, reject,
+                 sf, cal, cal_t, cal_b, cal_n, pending, pol, ring, ring_n, pre, post, post_on, last_om,
                  omega, reason):
-    """One pass over output rows; every array after max_gap_s is carried state (see RateFromDC)."""
+    """One pass over output rows; every array after `reject` is carried state (see RateFromDC)."""
     cap = ring.shape[1]
     om = np.empty(3)
     xx = np.empty(3)
@@ -169,8 +203,8 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s,
                 ring_n[d] += 1
                 if post_on[d]:
                     _seg_add(post[d], ti, dc[i, d], w[i, d], xx[d], dcvar[i, d])
-                    if ti - post[d, 1] / post[d, 0] >= 0.5 * avg_s:
-                        _calibrate(pre[d], post[d], radius[d], cal_t, cal_b, cal_n, d)
+                    if post[d, 2] > 0.0 and post[d, 1] / post[d, 0] >= 0.5 * avg_s:
+                        _calibrate(pre[d], post[d], radius[d], floor, reject, cal_t, cal_b, cal_n, pending, d)
                         post_on[d] = False
                 continue
             # direction changed: the old phase's last avg_s seconds are the "before" side
@@ -210,6 +244,7 @@ class RateFromDC:
         self._cal_t = np.zeros((3, params.bias_fit_points))
         self._cal_b = np.zeros((3, params.bias_fit_points))
         self._cal_n = np.zeros(3, np.int64)
+        self._pending = np.zeros((3, 3))
         self._pol = np.zeros(3, np.int64)
         self._ring = np.zeros((3, cap, 5))
         self._ring_n = np.zeros(3, np.int64)
@@ -227,12 +262,14 @@ class RateFromDC:
         if m == 0:
             return omega, reason
         p = self.params
-        _rate_kernel(np.ascontiguousarray(t_s, np.float64), np.ascontiguousarray(dc_m_s2, np.float64),
-                     np.ascontiguousarray(rate_rad_s, np.float64), np.ascontiguousarray(ok, np.bool_),
-                     np.ascontiguousarray(dc_var, np.float64), self.radius, p.calibration_s, p.reversal,
-                     p.reversal_average_s, p.reversal_max_gap_s, self._sf, self._cal, self._cal_t,
-                     self._cal_b, self._cal_n, self._pol, self._ring, self._ring_n, self._pre, self._post,
-                     self._post_on, self._last, omega, reason)
+        f64 = np.float64
+        _rate_kernel(np.ascontiguousarray(t_s, f64), np.ascontiguousarray(dc_m_s2, f64),
+                     np.ascontiguousarray(rate_rad_s, f64), np.ascontiguousarray(ok, np.bool_),
+                     np.ascontiguousarray(dc_var, f64), self.radius, p.calibration_s, p.reversal,
+                     p.reversal_average_s, p.reversal_max_gap_s, p.reversal_steady_m_s2,
+                     p.reversal_reject_m_s2, self._sf, self._cal, self._cal_t, self._cal_b, self._cal_n,
+                     self._pending, self._pol, self._ring, self._ring_n, self._pre, self._post, self._post_on,
+                     self._last, omega, reason)
         return omega, reason
 
     def bias_m_s2(self, t_s: float) -> np.ndarray:
