@@ -24,6 +24,8 @@ def load_mock_scene(path) -> tuple[Scene, FaultConfig]:
         raise SceneError(f"{file}: cannot read scene: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{file}: invalid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{file}: invalid TOML: not UTF-8 text ({e.reason} at byte {e.start})") from None
     table = data.pop(FAULTS_TABLE, {})
     if not isinstance(table, dict):
         raise SceneError(f"{file}: {FAULTS_TABLE}: expected a table, got {type(table).__name__}")

@@ -163,6 +163,8 @@ def load_scene(path) -> Scene:
         raise SceneError(f"{file}: cannot read scene: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{file}: invalid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{file}: invalid TOML: not UTF-8 text ({e.reason} at byte {e.start})") from None
     return scene_from_dict(data, file, Path(path).resolve().parent)
 
 
