@@ -12,7 +12,11 @@ SUBCOMMANDS = {
     "sim": "daq.commands.sim",
     "reprocess": "daq.commands.reprocess",
     "inspect": "daq.commands.inspect",
+    "calibrate": "daq.commands.calibrate",
+    "acquire": "daq.commands.acquire",
+    "plot": "daq.commands.plot",
     "mock": "mock_hw.cli",
+    "bench": "daq.commands.bench",
 }
 """Subcommand name -> module; the module is imported only to build the parser."""
 

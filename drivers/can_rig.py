@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import math
+import threading
+import time
+from typing import Callable
 
 import can
 
@@ -25,7 +28,9 @@ class CanRig(Rig):
     """The protocol's CAN mapping over `can.Bus(interface=..., channel=..., bitrate=...)`.
 
     Extra keyword arguments go to `can.Bus` (e.g. `sleep_after_open=0` for slcan, whose default
-    waits 2 s after opening). Only the rig-to-host ids are received (bus filters)."""
+    waits 2 s after opening). Only the rig-to-host ids are received (bus filters).
+    `frame_listener` (e.g. a python-can writer's `on_message_received`) is called with every
+    frame sent (`is_rx=False`) and received, from the threads that move them, one at a time."""
 
     def __init__(
         self,
@@ -36,6 +41,7 @@ class CanRig(Rig):
         reply_timeout_s: float = 1.0,
         retries: int = 1,
         heartbeat_period_s: float | None = 0.1,
+        frame_listener: Callable[[can.Message], None] | None = None,
         **bus_kwargs,
     ) -> None:
         super().__init__(
@@ -45,6 +51,8 @@ class CanRig(Rig):
             heartbeat_period_s=heartbeat_period_s,
         )
         self._decoder = CanDecoder()
+        self._frame_listener = frame_listener
+        self._listener_lock = threading.Lock()
         try:
             self._bus = can.Bus(
                 interface=interface, channel=channel, bitrate=bitrate, can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs
@@ -67,7 +75,11 @@ class CanRig(Rig):
     def _send(self, msg: Message, seq: int) -> None:
         try:
             for cid, data in encode_can(msg, seq):
-                self._bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False), timeout=0.2)
+                frame = can.Message(arbitration_id=cid, data=data, is_extended_id=False, is_rx=False)
+                self._bus.send(frame, timeout=0.2)
+                if self._frame_listener is not None:
+                    frame.timestamp = time.time()
+                    self._listen(frame)
         except (can.CanError, OSError) as exc:
             raise LinkError(f"{self.name}: send failed: {one_line(exc)}") from None
 
@@ -78,6 +90,8 @@ class CanRig(Rig):
                 return self._decoder.flush()
             out: list[Frame] = []
             for _ in range(MAX_DRAIN):
+                if self._frame_listener is not None:
+                    self._listen(msg)
                 if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id):
                     out += self._decoder.feed(msg.arbitration_id, msg.data)
                 msg = self._bus.recv(timeout=0)
@@ -86,6 +100,10 @@ class CanRig(Rig):
             return out
         except (can.CanError, OSError, ValueError, AttributeError) as exc:
             raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None
+
+    def _listen(self, frame: can.Message) -> None:
+        with self._listener_lock:
+            self._frame_listener(frame)
 
     def _close_transport(self) -> None:
         if self._reader is not None:

@@ -1,0 +1,318 @@
+"""The settings of an acquisition session: one table of options that builds the `rig acquire`
+command line and validates a session file (TOML), the merge of the two (command line over file),
+and the typed `SessionSettings` a session runs from."""
+from __future__ import annotations
+
+import argparse
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from rigcore.errors import UserError
+
+
+class SessionError(UserError):
+    """A bad session file or option: the message names the file (or option) and the key."""
+
+
+def _number(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise ValueError(f"expected a number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValueError(f"expected a finite number, got {v!r}")
+    return x
+
+
+def _positive(v: Any) -> float:
+    x = _number(v)
+    if x <= 0:
+        raise ValueError(f"must be > 0, got {v!r}")
+    return x
+
+
+def _non_negative(v: Any) -> float:
+    x = _number(v)
+    if x < 0:
+        raise ValueError(f"must be >= 0, got {v!r}")
+    return x
+
+
+def _fraction(v: Any) -> float:
+    x = _number(v)
+    if not 0 < x < 1:
+        raise ValueError(f"must be between 0 and 1, got {v!r}")
+    return x
+
+
+def _text(v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise ValueError(f"expected a non-empty string, got {v!r}")
+    return v.strip()
+
+
+def _can(v: Any) -> str:
+    s = _text(v)
+    interface, sep, channel = s.partition(":")
+    if not sep or not interface or not channel:
+        raise ValueError(f"expected INTERFACE:CHANNEL (e.g. socketcan:can0), got {v!r}")
+    return s
+
+
+def _bitrate(v: Any) -> int:
+    x = _number(v)
+    if x <= 0 or not x.is_integer():
+        raise ValueError(f"must be a positive whole number of bit/s, got {v!r}")
+    return int(x)
+
+
+def _speeds(v: Any) -> list[float]:
+    parts = v.split(",") if isinstance(v, str) else v
+    if not isinstance(parts, (list, tuple)) or len(parts) != 3:
+        raise ValueError(f"expected three rates X,Y,Z in rad/s, got {v!r}")
+    return [_number(p) for p in parts]
+
+
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"expected true or false, got {v!r}")
+    return v
+
+
+def _methods(v: Any) -> list[str]:
+    items = [v] if isinstance(v, str) else v
+    if not isinstance(items, (list, tuple)) or not items:
+        raise ValueError(f"expected a method name or a list of them, got {v!r}")
+    return [_text(m) for m in items]
+
+
+def _params(v: Any) -> dict[str, str]:
+    """Estimator parameters: a TOML table {name = value}, or NAME=VALUE strings."""
+    if isinstance(v, dict):
+        out = {}
+        for k, x in v.items():
+            if isinstance(x, (dict, list)):
+                raise ValueError(f"parameter {k!r}: expected a single value, got {x!r}")
+            out[str(k).replace("-", "_")] = str(x).lower() if isinstance(x, bool) else str(x)
+        return out
+    items = [v] if isinstance(v, str) else v
+    if not isinstance(items, (list, tuple)):
+        raise ValueError(f"expected NAME=VALUE strings or a table, got {v!r}")
+    out = {}
+    for item in items:
+        key, sep, value = _text(item).partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"expected NAME=VALUE, got {item!r}")
+        out[key.strip().replace("-", "_")] = value.strip()
+    return out
+
+
+@dataclass(frozen=True)
+class Option:
+    """One setting: its session-file key, its command-line flags, how a value is checked."""
+
+    key: str
+    flags: tuple[str, ...]
+    convert: Callable[[Any], Any]
+    help: str
+    metavar: str | None = None
+    kind: str = "value"
+    """'value', 'flag' (--x / --no-x), or 'append' (repeatable)."""
+
+
+OPTIONS: tuple[Option, ...] = (
+    Option("port", ("--port",), _text, "serial link: device, pty path or pyserial URL (socket://host:port)", "URL"),
+    Option("can", ("--can",), _can, "CAN link through python-can, e.g. socketcan:can0, virtual:rig, "
+           "slcan:/dev/ttyACM0?sleep_after_open=0", "INTERFACE:CHANNEL"),
+    Option("bitrate", ("--bitrate",), _bitrate, "CAN bit rate in bit/s (default 1000000)", "B"),
+    Option("speed", ("--speed",), _number, "the same signed spin rate for every disc, rad/s", "RAD_S"),
+    Option("speeds", ("--speeds",), _speeds, "signed spin rate of the discs about X, Y, Z, rad/s", "X,Y,Z"),
+    Option("duration", ("--duration",), _positive,
+           "seconds to record once every disc is at speed (the rig's clock)", "S"),
+    Option("output", ("-o", "--output"), _text, "output HDF5 log", "RUN.h5"),
+    Option("method", ("--method",), _text, "run this estimator live into /estimates/<method> (repeatable)",
+           "M", "append"),
+    Option("param", ("--param",), _text, "estimator parameter NAME=VALUE (repeatable)", "NAME=VALUE", "append"),
+    Option("overwrite", ("--overwrite",), _bool, "replace an existing output file (only once the new one is "
+           "complete)", kind="flag"),
+    Option("reversal_period", ("--reversal-period",), _positive,
+           "reverse every disc's direction every S seconds of recording", "S"),
+    Option("can_log", ("--can-log",), _text, "also keep every CAN frame in FILE (.blf, .asc, .log: "
+           "python-can's writers)", "FILE"),
+    Option("tolerance", ("--tolerance",), _fraction,
+           "a disc is at speed within this fraction of its target (at least 1 rad/s; default 0.02)", "F"),
+    Option("spin_up_timeout", ("--spin-up-timeout",), _positive,
+           "give up if the discs are not at speed after S seconds (default 30)", "S"),
+    Option("reconnect_s", ("--reconnect-s",), _non_negative,
+           "after a lost link, try to reconnect for up to S seconds (default 0: end the run)", "S"),
+    Option("progress", ("--progress",), _bool, "status line even when stderr is not a terminal "
+           "(one line per update)", kind="flag"),
+    Option("quiet", ("--quiet",), _bool, "no status line", kind="flag"),
+    Option("plot", ("--plot",), _bool, "show the channels, disc speeds and estimates live in a window",
+           kind="flag"),
+)
+OPTION_BY_KEY = {o.key: o for o in OPTIONS}
+EXCLUSIVE = (("port", "can"), ("speed", "speeds"))
+"""Pairs of keys of which one is given; one given on the command line replaces both from a file."""
+
+
+def _argparse_type(option: Option):
+    def convert(text: str):
+        try:
+            return option.convert(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    convert.__name__ = option.key  # argparse names the type in its message
+    return convert
+
+
+def add_session_arguments(p: argparse.ArgumentParser) -> None:
+    """Every option of the table, with no defaults, so that the merge knows what was given."""
+    p.add_argument("--config", type=Path, metavar="SESSION.toml", default=argparse.SUPPRESS,
+                   help="read the settings from a session file; options given here override it")
+    groups = {pair: p.add_mutually_exclusive_group() for pair in EXCLUSIVE}
+    for o in OPTIONS:
+        target = next((g for pair, g in groups.items() if o.key in pair), p)
+        common = {"dest": o.key, "help": o.help, "default": argparse.SUPPRESS}
+        if o.kind == "flag":
+            target.add_argument(*o.flags, action=argparse.BooleanOptionalAction, **common)
+        elif o.kind == "append":
+            target.add_argument(*o.flags, action="append", type=_argparse_type(o), metavar=o.metavar, **common)
+        else:
+            target.add_argument(*o.flags, type=_argparse_type(o), metavar=o.metavar, **common)
+
+
+def read_session_file(path: Path) -> dict[str, Any]:
+    """The session file's settings, checked key by key (unknown key, bad value: SessionError)."""
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise SessionError(f"{path}: cannot read the session file ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SessionError(f"{path}: invalid TOML ({exc})") from None
+    out = {}
+    for key, value in data.items():
+        option = OPTION_BY_KEY.get(key)
+        if option is None:
+            raise SessionError(f"{path}: unknown key {key!r} (known: {', '.join(OPTION_BY_KEY)})")
+        try:
+            out[key] = _file_value(option, value)
+        except ValueError as exc:
+            raise SessionError(f"{path}: key {key!r}: {exc}") from None
+    for a, b in EXCLUSIVE:
+        if a in out and b in out:
+            raise SessionError(f"{path}: keys {a!r} and {b!r} exclude each other")
+    return out
+
+
+def _file_value(option: Option, value: Any) -> Any:
+    if option.key == "method":
+        return _methods(value)
+    if option.key == "param":
+        return _params(value)
+    return option.convert(value)
+
+
+def merge(command_line: dict[str, Any], file_settings: dict[str, Any]) -> dict[str, Any]:
+    """Command line over session file. A link or speed given on the command line replaces the
+    file's link or speed of either form. Values are in session-file form (JSON-able)."""
+    merged = dict(file_settings)
+    for pair in EXCLUSIVE:
+        if any(k in command_line for k in pair):
+            for k in pair:
+                merged.pop(k, None)
+    for key, value in command_line.items():
+        if key == "param":
+            value = _params(value)
+        merged[key] = value
+    return merged
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    """What one acquisition does (see docs/acquisition.md)."""
+
+    link: str
+    """`drivers.open_rig` spec: a serial path or URL, or can:INTERFACE:CHANNEL."""
+    speeds_rad_s: tuple[float, float, float]
+    duration_s: float
+    output: Path
+    bitrate: int | None = None
+    methods: tuple[str, ...] = ()
+    estimator_params: dict[str, str] = field(default_factory=dict)
+    overwrite: bool = False
+    reversal_period_s: float | None = None
+    can_log: Path | None = None
+    tolerance: float = 0.02
+    spin_up_timeout_s: float = 30.0
+    reconnect_s: float = 0.0
+    progress: bool = False
+    quiet: bool = False
+    plot: bool = False
+    session: dict[str, Any] = field(default_factory=dict)
+    """The merged settings as given (session-file keys), stored in the log."""
+
+    @property
+    def is_can(self) -> bool:
+        return self.link.startswith("can:")
+
+
+def _origin(key: str, config: Path | None, command_line: dict) -> str:
+    if key in command_line or config is None:
+        return OPTION_BY_KEY[key].flags[-1]
+    return f"{config}: key {key!r}"
+
+
+def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: Path | None) -> SessionSettings:
+    """Typed settings from merged values; missing or inconsistent settings raise SessionError
+    naming the option (or the file and key) they came from."""
+    def need(*keys: str) -> str:
+        if not any(k in merged for k in keys):
+            names = " or ".join(OPTION_BY_KEY[k].flags[-1] for k in keys)
+            where = f" (or {' / '.join(repr(k) for k in keys)} in {config})" if config else ""
+            raise SessionError(f"missing {names}{where}")
+        return next(k for k in keys if k in merged)
+
+    link_key = need("port", "can")
+    speed_key = need("speed", "speeds")
+    need("duration")
+    need("output")
+    if "bitrate" in merged and link_key != "can":
+        raise SessionError(f"{_origin('bitrate', config, command_line)}: a bit rate applies to a CAN link (--can) only")
+    if "can_log" in merged and link_key != "can":
+        raise SessionError(f"{_origin('can_log', config, command_line)}: a CAN frame log needs a CAN link (--can)")
+    speeds = merged[speed_key]
+    speeds = tuple(speeds) if speed_key == "speeds" else (speeds,) * 3
+    if not any(speeds):
+        raise SessionError(f"{_origin(speed_key, config, command_line)}: at least one disc must spin")
+    methods = tuple(dict.fromkeys(merged.get("method", ())))
+    return SessionSettings(
+        link=merged["port"] if link_key == "port" else "can:" + merged["can"],
+        speeds_rad_s=tuple(float(s) for s in speeds),
+        duration_s=merged["duration"],
+        output=Path(merged["output"]),
+        bitrate=merged.get("bitrate"),
+        methods=methods,
+        estimator_params=dict(merged.get("param", {})),
+        overwrite=merged.get("overwrite", False),
+        reversal_period_s=merged.get("reversal_period"),
+        can_log=Path(merged["can_log"]) if "can_log" in merged else None,
+        tolerance=merged.get("tolerance", 0.02),
+        spin_up_timeout_s=merged.get("spin_up_timeout", 30.0),
+        reconnect_s=merged.get("reconnect_s", 0.0),
+        progress=merged.get("progress", False),
+        quiet=merged.get("quiet", False),
+        plot=merged.get("plot", False),
+        session=dict(merged),
+    )
+
+
+def load_settings(command_line: dict[str, Any]) -> SessionSettings:
+    """Settings from parsed command-line values (only those given) and their --config file."""
+    command_line = dict(command_line)
+    config = command_line.pop("config", None)
+    file_settings = read_session_file(config) if config is not None else {}
+    return settings_from(merge(command_line, file_settings), command_line, config)

@@ -1,0 +1,343 @@
+"""One acquisition session: open and identify the rig, command the speeds, record from the
+first row on, count the recording from the moment every disc is at speed, reverse the discs
+periodically if asked, reconnect after a lost link if allowed, and on every way out stop the
+discs and close the file (docs/acquisition.md)."""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from drivers import Rig, open_rig
+from rigcore.batch import SampleBatch
+from rigcore.errors import LinkError, RigRefused, UserError
+
+from .book import StreamBook
+from .canlog import CanFrameLog
+from .display import Status, StatusDisplay, format_estimate
+from .options import SessionError, SessionSettings
+from .recorder import Recorder
+from .signals import StopRequest
+
+RECONNECT_FIRST_DELAY_S = 0.1
+RECONNECT_MAX_DELAY_S = 2.0
+"""Reconnection attempts back off from the first delay, doubling up to the longest."""
+
+SESSION_EVENT_KINDS = {"gap", "reboot", "link_lost"}
+"""Driver event kinds the session derives itself (from the rows, or from the exception)."""
+
+EXIT_COMPLETED, EXIT_ENDED_EARLY = 0, 1
+
+
+class SpinUpTimeout(UserError):
+    """The discs did not reach their speeds in time (the discs are stopped, nothing is kept)."""
+
+
+class Observer(Protocol):
+    """Something that follows a session live (the live plot)."""
+
+    def batch(self, batch: SampleBatch, estimates: dict) -> None: ...
+
+    def refresh(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a session ended."""
+
+    status: str
+    """'completed', 'interrupted', 'link_lost' or 'rig_fault'."""
+    reason: str
+    exit_code: int
+    samples: int
+    recorded_s: float
+    gaps: int
+    lost_rows: int
+    path: Path
+
+    def summary(self) -> str:
+        return (f"{self.path}: {self.samples} samples, {self.recorded_s:.2f} s at speed, {self.gaps} gaps "
+                f"({self.lost_rows} samples lost); {self.status}: {self.reason}")
+
+
+def check_writable(path: Path, option: str, overwrite: bool) -> None:
+    """Refuse an output path before the rig is touched: existing without --overwrite, a folder,
+    or in a folder that does not exist or cannot be written."""
+    if path.is_dir():
+        raise SessionError(f"{option} {path}: is a directory")
+    if path.exists() and not overwrite:
+        raise SessionError(f"{option} {path}: file exists (use --overwrite to replace it)")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise SessionError(f"{option} {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise SessionError(f"{option} {path}: cannot write in folder {folder}")
+
+
+def _rates(values) -> list[float]:
+    return [float(v) for v in values]
+
+
+class Session:
+    """Runs `settings` once (`run`); `stop` ends it early (signals), `display` shows it."""
+
+    def __init__(self, settings: SessionSettings, *, display: StatusDisplay, stop: StopRequest,
+                 observers: tuple[Observer, ...] = ()) -> None:
+        self.s = settings
+        self.display = display
+        self.stop = stop
+        self.observers = observers
+        self.book = StreamBook(settings.tolerance)
+        self._speeds = np.array(settings.speeds_rad_s, dtype=np.float64)
+        self._next_reversal_s = settings.reversal_period_s or math.inf
+        self._can_log: CanFrameLog | None = None
+        self._recorder: Recorder | None = None
+        self._t0 = time.monotonic()
+        self._last_samples = 0
+        self._last_tick = self._t0
+        self._phase = "spin-up"
+        self._last_rates: tuple[float, float, float] | None = None
+
+    # --- the whole session ----------------------------------------------------------------
+    def run(self) -> Outcome:
+        s = self.s
+        check_writable(s.output, "-o", s.overwrite)
+        if s.can_log is not None:
+            check_writable(s.can_log, "--can-log", s.overwrite)
+            self._can_log = CanFrameLog(s.can_log, overwrite=s.overwrite)
+        try:
+            rig = self._open()
+            try:
+                info = rig.identify()
+                self._info = info
+                self._recorder = Recorder(s.output, rig=info, attrs={"rig": info.to_dict(), "session": s.session},
+                                          methods=s.methods, estimator_params=s.estimator_params,
+                                          overwrite=s.overwrite)
+            except BaseException:
+                rig.close()
+                raise
+            return self._run_recording(rig)
+        finally:
+            if self._can_log is not None:
+                self._can_log.stop()
+            for o in self.observers:
+                o.close()
+
+    def _open(self) -> Rig:
+        kwargs = {}
+        if self.s.is_can:
+            if self.s.bitrate is not None:
+                kwargs["bitrate"] = self.s.bitrate
+            if self._can_log is not None:
+                kwargs["frame_listener"] = self._can_log
+        return open_rig(self.s.link, **kwargs)
+
+    def _run_recording(self, rig: Rig) -> Outcome:
+        rec = self._recorder
+        self._rig = rig
+        try:
+            status, reason = self._record_with_reconnects()
+        except SpinUpTimeout:
+            self._close_rig()
+            self.display.close()
+            rec.discard()
+            raise
+        except BaseException as exc:
+            rec.event("error", self.book.last_t_s, message=f"{type(exc).__name__}: {exc}")
+            self._close_rig()
+            self.display.close()
+            rec.close()
+            raise
+        self._close_rig()
+        self._phase = status
+        self.display.close(self._status())
+        outcome = Outcome(status, reason, self._exit_code(status), rec.n_samples, self.book.recorded_s,
+                          self.book.gaps, self.book.lost_rows, self.s.output)
+        detail = {"outcome": status, "reason": reason, "samples": outcome.samples,
+                  "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows}
+        if self._can_log is not None:
+            detail["can_frames_logged"] = self._can_log.frames
+            if self._can_log.failure:
+                detail["can_log_failure"] = self._can_log.failure
+        rec.event("stop", self.book.last_t_s, **detail)
+        rec.close()
+        return outcome
+
+    def _exit_code(self, status: str) -> int:
+        if status == "completed":
+            return EXIT_COMPLETED
+        if status == "interrupted":
+            return 128 + (self.stop.signal_number or 2)
+        return EXIT_ENDED_EARLY
+
+    def _close_rig(self) -> None:
+        """Discs to 0 and stream off (the driver's close), then its last events into the log."""
+        if self._rig is None:
+            return
+        rig, self._rig = self._rig, None
+        self._recorder.event("speed_command", self.book.last_t_s, rates_rad_s=[0.0, 0.0, 0.0], reason="stop")
+        try:
+            rig.close()
+        finally:
+            self._forward_driver_events(rig)
+
+    # --- streams and reconnection ---------------------------------------------------------
+    def _record_with_reconnects(self) -> tuple[str, str]:
+        while True:
+            try:
+                return self._stream(self._rig)
+            except LinkError as exc:
+                lost_at = time.monotonic()
+                self._recorder.event("link_lost", self.book.last_t_s, message=str(exc))
+                self.display.message(f"link lost: {exc}")
+                self._close_rig()
+                if self.s.reconnect_s <= 0:
+                    return "link_lost", str(exc)
+                if self.stop.requested:
+                    return "interrupted", f"{self.stop.signal_name} while the link was lost"
+                rig, why = self._reconnect(lost_at + self.s.reconnect_s)
+                if rig is None:
+                    if self.stop.requested:
+                        return "interrupted", f"{self.stop.signal_name} while reconnecting"
+                    return "link_lost", f"{exc}; no reconnection within {self.s.reconnect_s:g} s ({why})"
+                self._rig = rig
+                self.book.new_stream()
+                self._recorder.new_segment()
+                self._recorder.event("reconnect", math.nan, after_s=time.monotonic() - lost_at,
+                                     segment=self.book.segment)
+                self.display.message(f"reconnected after {time.monotonic() - lost_at:.1f} s")
+
+    def _reconnect(self, deadline: float) -> tuple[Rig | None, str]:
+        """A new rig on the same link, identified and the same as before; (None, why) at the deadline."""
+        self._phase = "reconnecting"
+        delay = RECONNECT_FIRST_DELAY_S
+        why = "no attempt"
+        while not self.stop.requested:
+            rig = None
+            try:
+                rig = self._open()
+                info = rig.identify()
+                if info != self._info:
+                    rig.close()
+                    return None, f"another rig answered (serial number {info.serial_number})"
+                return rig, ""
+            except (LinkError, RigRefused) as exc:
+                why = str(exc)
+                if rig is not None:
+                    rig.close()
+            if time.monotonic() + delay > deadline:
+                return None, why
+            self._tick(force=True)
+            if self.stop.wait(delay):
+                break
+            delay = min(2 * delay, RECONNECT_MAX_DELAY_S)
+        return None, "stop requested"
+
+    def _stream(self, rig: Rig) -> tuple[str, str]:
+        """One stream: speeds, start, rows until the duration is recorded, a stop is requested or
+        the rig ends the stream. Raises LinkError if the link is lost, SpinUpTimeout."""
+        rec, book = self._recorder, self.book
+        self._phase = "spin-up"
+        rig.set_speeds(self._speeds)
+        rec.event("speed_command", book.last_t_s, rates_rad_s=_rates(self._speeds), reason="start")
+        rig.start_stream()
+        rec.event("stream_start", book.last_t_s, segment=book.segment)
+        ending: tuple[str, str] | None = None
+        try:
+            for batch in rig.batches():
+                self._take(batch)
+                self._forward_driver_events(rig)
+                if ending is None:
+                    ending = self._control(rig)
+                    if ending is not None:
+                        self._phase = "stopping"
+                        rig.stop_stream()
+                        rec.event("stream_stop", book.last_t_s, reason=ending[1])
+                self._tick()
+        except LinkError as exc:
+            if ending is None:
+                raise
+            rec.event("link_lost", book.last_t_s, message=str(exc), while_stopping=True)
+        self._forward_driver_events(rig)
+        if ending is not None:
+            return ending
+        st = rig.last_status
+        return "rig_fault", (f"the rig ended the stream: {st.state.name} {st.reason}".strip() if st
+                             else "the rig ended the stream")
+
+    def _take(self, batch: SampleBatch) -> None:
+        rec = self._recorder
+        for f in self.book.observe(batch, self._speeds):
+            if f.kind == "reboot":
+                rec.new_segment()
+                self.display.message(f"rig rebooted: segment {f.detail['segment']}")
+            elif f.kind == "at_speed":
+                self._phase = "recording"
+                self.display.message(f"at speed after {f.detail['spin_up_s']:.2f} s: recording")
+            rec.event(f.kind, f.t_s, **f.detail)
+        rec.append(batch)
+        self._last_rates = tuple(float(r) for r in batch.disc_rate_rad_s[-1])
+        for o in self.observers:
+            o.batch(batch, rec.latest_estimates)
+
+    def _control(self, rig: Rig) -> tuple[str, str] | None:
+        """What to do after a batch: (status, reason) to end the stream, or None to go on."""
+        book, s = self.book, self.s
+        if self.stop.requested:
+            return "interrupted", f"{self.stop.signal_name} received"
+        if book.at_speed:
+            if book.recorded_s >= s.duration_s:
+                return "completed", f"{s.duration_s:g} s recorded"
+            if book.recorded_s >= self._next_reversal_s:
+                self._speeds = -self._speeds
+                self._next_reversal_s += s.reversal_period_s
+                rig.set_speeds(self._speeds)
+                self._recorder.event("speed_command", book.last_t_s, rates_rad_s=_rates(self._speeds),
+                                     reason="reversal")
+        elif book.spin_up_s > s.spin_up_timeout_s:
+            rates = ", ".join(f"{r:.1f}" for r in (self._last_rates or ()))
+            raise SpinUpTimeout(
+                f"spin-up timeout: the discs were not within {s.tolerance:.0%} of "
+                f"({', '.join(f'{r:g}' for r in self._speeds)}) rad/s after {s.spin_up_timeout_s:g} s "
+                f"(at {rates} rad/s); discs stopped, {s.output} not written")
+        return None
+
+    def _forward_driver_events(self, rig: Rig) -> None:
+        for e in rig.take_events():
+            if e.kind in SESSION_EVENT_KINDS:
+                continue
+            kind = "watchdog" if e.kind == "fault" and "WATCHDOG" in e.detail else e.kind
+            self._recorder.event(kind, math.nan, e.host_time_s, message=e.detail, source="driver")
+            if kind in ("fault", "watchdog"):
+                self.display.message(f"rig fault: {e.detail}")
+
+    # --- live display ---------------------------------------------------------------------
+    def _tick(self, force: bool = False) -> None:
+        if force or self.display.due():
+            self.display.show(self._status())
+        for o in self.observers:
+            o.refresh()
+
+    def _status(self) -> Status:
+        now = time.monotonic()
+        n = self._recorder.n_samples
+        dt = now - self._last_tick
+        rate = (n - self._last_samples) / dt if dt > 0 else 0.0
+        self._last_tick, self._last_samples = now, n
+        link = self._rig.stats.link if self._rig is not None else {}
+        errors = sum(v for k, v in link.items() if k not in ("frames_ok", "bytes_in"))
+        estimate = ""
+        for method, e in self._recorder.latest_estimates.items():
+            ok = np.flatnonzero(e.valid)
+            if len(ok):
+                estimate = format_estimate(method, e.accel_m_s2[ok[-1]], e.omega_rad_s[ok[-1]])
+                break
+        return Status(self._phase, now - self._t0, self.book.recorded_s, n, rate, self.book.gaps,
+                      self.book.lost_rows, int(link.get("crc_errors", 0)), int(errors), self._last_rates, estimate)
