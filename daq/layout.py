@@ -538,38 +538,16 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
         return {c: g[c][:n] for c in _ESTIMATE_COLUMNS}
 
 
-class EstimatesReader:
-    """Reads a reprocessing output (format `rig-estimates`): /estimates/<method>/..."""
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise LogFormatError(f"{self.path}: no such file")
-        try:
-            self._file = h5py.File(self.path, "r")
-        except (OSError, RuntimeError) as exc:
-            raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
-        fmt = self._file.attrs.get("format")
-        if fmt != ESTIMATES_FORMAT_NAME:
-            self._file.close()
-            raise LogFormatError(f"{self.path}: not an estimates file (attribute 'format' is {fmt!r})")
-
-    def methods(self) -> list[str]:
-        return list(self._file.get("estimates", {}).keys())
-
-    def estimates(self, method: str) -> dict[str, np.ndarray]:
-        key = f"estimates/{method}"
-        if key not in self._file:
-            raise LogFormatError(f"{self.path}: has no /{key}")
-        g = self._file[key]
-        n = min(g[c].shape[0] for c in _ESTIMATE_COLUMNS)
-        return {c: g[c][:n] for c in _ESTIMATE_COLUMNS}
-
-    def close(self) -> None:
-        self._file.close()
-
-    def __enter__(self) -> "EstimatesReader":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
+def estimate_methods_in(path: str | os.PathLike) -> list[str]:
+    """The methods in a reprocessing output (format rig-estimates), for `read_estimates`."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
+    with f:
+        if f.attrs.get("format") != ESTIMATES_FORMAT_NAME:
+            raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
+        return list(f.get("estimates", {}).keys())

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daq.layout import EstimatesReader, LogReader
+from daq.layout import LogReader, estimate_methods_in, read_estimates
 from rigcore.batch import SampleBatch
 from rigcore.constants import AXES
 from rigcore.errors import UserError
@@ -90,8 +90,7 @@ def _truth(log: LogReader, truth_path: Path | None) -> tuple[np.ndarray, np.ndar
 def _estimates(log: LogReader, estimates_path: Path | None) -> dict[str, dict[str, np.ndarray]]:
     out = {f"{m} (live)": log.estimates(m) for m in log.estimate_methods()}
     if estimates_path is not None:
-        with EstimatesReader(estimates_path) as est:
-            out |= {m: est.estimates(m) for m in est.methods()}
+        out |= {m: read_estimates(estimates_path, m) for m in estimate_methods_in(estimates_path)}
     return out
 
 

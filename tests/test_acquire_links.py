@@ -10,7 +10,7 @@ import tomli_w
 
 from acquire_support import assert_rows_match_simulator, link_args, raw_counts_exact, rig_mock
 from daq.cli import main
-from daq.layout import LogReader
+from daq.layout import LogReader, read_estimates
 from drivers.protocol import CanId
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
@@ -154,13 +154,10 @@ def test_live_estimates_equal_reprocessing_the_log(serial_scene, tmp_path, capsy
     assert main(["reprocess", str(out), "-o", str(est_qt), "--method", "quarter-turn", "--quiet"]) == 0
     assert main(["reprocess", str(out), "-o", str(est_demod), "--method", "demod", "--window-turns", "2",
                  "--quiet"]) == 0
-    from daq.layout import EstimatesReader
-
     with LogReader(out) as log:
         assert log.attr("session")["param"] == {"window_turns": "2"}
         for m, path in (("quarter-turn", est_qt), ("demod", est_demod)):
-            with EstimatesReader(path) as ref:
-                live, again = log.estimates(m), ref.estimates(m)
+            live, again = log.estimates(m), read_estimates(path, m)
             assert len(live["t"]) == len(again["t"]) > 10
             np.testing.assert_array_equal(live["valid"], again["valid"])
             np.testing.assert_allclose(live["accel"], again["accel"], rtol=0, atol=1e-9, equal_nan=True)
