@@ -84,7 +84,7 @@ class DemodEstimator(Estimator):
             return Estimates.empty()
         e = end_rows(h.t, t_out)
         s, flags, rate = turn_windows(h, e, p.window_turns, self.max_window_s, p.min_rate_rad_s,
-                                      p.rate_tolerance)
+                                      p.rate_tolerance, self.rig.encoder_cpr)
         in_gap = t_out - h.t[e] > self._gap_s
         flags[in_gap] |= bit(Invalid.GAP)
         usable = flags == 0

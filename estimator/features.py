@@ -13,8 +13,8 @@ from rigcore.batch import SampleBatch
 from .flags import Invalid, bit
 
 TWO_PI = 2.0 * math.pi
-REVERSAL_SLACK_RAD = 0.1
-"""Travelled angle beyond the net angle (rad) that counts as a direction change in a window."""
+REVERSAL_SLACK_COUNTS = 4
+"""Travelled angle beyond the net angle, in encoder counts, that counts as a direction change."""
 
 
 @numba.njit(cache=True)
@@ -131,7 +131,7 @@ def end_rows(t: np.ndarray, t_out: np.ndarray) -> np.ndarray:
 
 
 def turn_windows(h: History, e: np.ndarray, turns: int, max_window_s: float, min_rate_rad_s: float,
-                 rate_tolerance: float):
+                 rate_tolerance: float, encoder_cpr: int):
     """Windows of `turns` whole turns of each disc ending at rows `e` (M,).
 
     Returns (s (M, 3) first row, flags (M, 3) uint32, rate_rad_s (M, 3) signed mean disc rate over
@@ -163,7 +163,8 @@ def turn_windows(h: History, e: np.ndarray, turns: int, max_window_s: float, min
         net = phi[e] - phi[s]
         w = np.where(ok, net / span, np.nan)
         travelled = psi[e] - psi[s]
-        f[ok & (travelled - np.abs(net) > REVERSAL_SLACK_RAD)] |= bit(Invalid.REVERSING)
+        slack = REVERSAL_SLACK_COUNTS * TWO_PI / encoder_cpr
+        f[ok & (travelled - np.abs(net) > slack)] |= bit(Invalid.REVERSING)
         f[ok & ~(np.abs(w) >= min_rate_rad_s)] |= bit(Invalid.DISC_STOPPED)
         mid = np.clip(np.searchsorted(psi, 0.5 * (psi[s] + psi[e]), side="left"), s + 1, np.maximum(e - 1, s + 1))
         mid = np.minimum(mid, e)

@@ -225,6 +225,9 @@ class KalmanEstimator(Estimator):
         axis_seen = used[:, [2, 0, 1]] | used[:, [1, 2, 0]]
         conv = var[:, :3] <= pr.max_accel_std_m_s2 ** 2
         reason[~conv.all(axis=1)] |= bit(Invalid.NOT_CONVERGED)
+        # an axis unseen with no flag from the interval's samples: the interval had no sample (output
+        # faster than the sampling, e.g. quarter-turn triggered samples)
+        reason[~axis_seen.all(axis=1) & (flags == 0)] |= bit(Invalid.TOO_FEW_SAMPLES)
         accel[~(conv & axis_seen) | in_gap[:, None]] = np.nan
         dc = x[:, 3:] - self.radius * w * w
         dc_ok = gate & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]

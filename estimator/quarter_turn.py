@@ -184,14 +184,27 @@ class QuarterTurnEstimator(Estimator):
         _pick(h.t[first:], h.angle[first:], h.accel[first:], h.phi[:, first:], h.gapc[first:], self._gap_prev,
               p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._visit, self._turn,
               res, res_flag, res_n)
-        for d in range(3):
-            self._queues[d].extend((*res[d, k], int(res_flag[d, k])) for k in range(res_n[d]))
+        self._queue(res, res_flag, res_n)
         out = self._merge(float(h.t[-1]))
         h.trim()
         return out
 
     def finish(self) -> Estimates:
+        """End of stream: the last visit of each disc is complete too (it may close a turn)."""
+        res = np.empty((3, 2, _RES))
+        res_flag = np.zeros((3, 2), np.uint32)
+        res_n = np.zeros(3, np.int64)
+        p = self.params
+        for d in range(3):
+            if self._visit[d, 0] >= 0:
+                _visit_done(self._visit, self._turn, d, p.min_rate_rad_s, p.rate_tolerance, res, res_flag, res_n)
+                self._visit[d, 0] = -1.0
+        self._queue(res, res_flag, res_n)
         return self._merge(math.inf)
+
+    def _queue(self, res, res_flag, res_n) -> None:
+        for d in range(3):
+            self._queues[d].extend((*res[d, k], int(res_flag[d, k])) for k in range(res_n[d]))
 
     def _merge(self, t_now: float) -> Estimates:
         """Group the three discs' turns that belong together (times within half a turn) into rows.

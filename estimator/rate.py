@@ -28,17 +28,17 @@ from .flags import Invalid
 
 _CAL = np.uint32(Invalid.CALIBRATING)
 _UNCAL = np.uint32(Invalid.UNCALIBRATED)
-# segment sums: n, sum dt, dt^2, dD, dD^2, dt dD, w, X, var, t_ref, D_ref (dt = t - t_ref, dD = D - D_ref)
-_SEG = 11
+# segment sums: n, sum dt, dt^2, dD, dD^2, dt dD, w, var, t_ref, D_ref (dt = t - t_ref, dD = D - D_ref)
+_SEG = 10
 
 
 @numba.njit(cache=True)
-def _seg_add(seg, t, dc, w, x, v):
+def _seg_add(seg, t, dc, w, v):
     if seg[0] == 0.0:
-        seg[9] = t
-        seg[10] = dc
-    dt = t - seg[9]
-    dd = dc - seg[10]
+        seg[8] = t
+        seg[9] = dc
+    dt = t - seg[8]
+    dd = dc - seg[9]
     seg[0] += 1.0
     seg[1] += dt
     seg[2] += dt * dt
@@ -46,13 +46,12 @@ def _seg_add(seg, t, dc, w, x, v):
     seg[4] += dd * dd
     seg[5] += dt * dd
     seg[6] += w
-    seg[7] += x
-    seg[8] += v
+    seg[7] += v
 
 
 @numba.njit(cache=True)
 def _seg_means(seg):
-    """(n, mean t, mean D, mean squared deviation of D from its straight line, mean w, X, var)."""
+    """(n, mean t, mean D, mean squared deviation of D from its straight line, mean w, mean var)."""
     n = seg[0]
     mt = seg[1] / n
     md = seg[3] / n
@@ -60,7 +59,7 @@ def _seg_means(seg):
     sdd = seg[4] / n - md * md
     std_ = seg[5] / n - mt * md
     resid = sdd - (std_ * std_ / stt if stt > 0.0 else 0.0)
-    return n, seg[9] + mt, seg[10] + md, max(resid, 0.0), seg[6] / n, seg[7] / n, seg[8] / n
+    return n, seg[8] + mt, seg[9] + md, max(resid, 0.0), seg[6] / n, seg[7] / n
 
 
 @numba.njit(cache=True)
@@ -120,24 +119,32 @@ def _accept(cal_t, cal_b, cal_n, pending, d, t, b, reject):
 
 
 @numba.njit(cache=True)
-def _calibrate(pre, post, radius, floor, reject, cal_t, cal_b, cal_n, pending, d):
-    n1, t1, d1, msd1, w1, x1, v1 = _seg_means(pre)
-    n2, t2, d2, msd2, w2, x2, v2 = _seg_means(post)
-    if msd1 > 9.0 * v1 + floor * floor or msd2 > 9.0 * v2 + floor * floor:
-        return
+def _reversal_rate(pre, post, radius, floor):
+    """(t, O, usable) of a reversal from the DC levels either side; O does not depend on the bias."""
+    n1, t1, d1, msd1, w1, v1 = _seg_means(pre)
+    n2, t2, d2, msd2, w2, v2 = _seg_means(post)
+    usable = msd1 <= 9.0 * v1 + floor * floor and msd2 <= 9.0 * v2 + floor * floor
     o = 0.5 * (-(d1 - d2) / (radius * (w1 - w2)) - (w1 + w2))
-    b = 0.5 * (d1 + radius * (w1 + o) ** 2 + x1 + d2 + radius * (w2 + o) ** 2 + x2)
-    _accept(cal_t, cal_b, cal_n, pending, d, 0.5 * (t1 + t2), b, reject)
+    return 0.5 * (t1 + t2), o, usable
+
+
+@numba.njit(cache=True)
+def _reversal_bias(pre, post, radius, o, cross):
+    """The bias that makes both sides' DC levels consistent with rate o and cross-axis term `cross`."""
+    _, _, d1, _, w1, _ = _seg_means(pre)
+    _, _, d2, _, w2, _ = _seg_means(post)
+    return 0.5 * (d1 + radius * (w1 + o) ** 2 + d2 + radius * (w2 + o) ** 2) + cross
 
 
 @numba.njit(cache=True)
 def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, floor, reject,
-                 sf, cal, cal_t, cal_b, cal_n, pending, pol, ring, ring_n, pre, post, post_on, last_om,
+                 sf, cal, cal_t, cal_b, cal_n, pending, rev_t, rev_o, pol, ring, ring_n, pre, post, post_on, last_om,
                  omega, reason):
     """One pass over output rows; every array after `reject` is carried state (see RateFromDC)."""
     cap = ring.shape[1]
     om = np.empty(3)
     xx = np.empty(3)
+    done = np.zeros(3, np.bool_)
     for i in range(t.shape[0]):
         ti = t[i]
         if np.isnan(sf[0]):
@@ -188,6 +195,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
             continue
         # spin-reversal bookkeeping
         for d in range(3):
+            done[d] = False
             if not ok[i, d]:
                 continue
             sgn = 1 if w[i, d] > 0 else -1
@@ -198,14 +206,17 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
                 ring[d, k, 0] = ti
                 ring[d, k, 1] = dc[i, d]
                 ring[d, k, 2] = w[i, d]
-                ring[d, k, 3] = xx[d]
-                ring[d, k, 4] = dcvar[i, d]
+                ring[d, k, 3] = dcvar[i, d]
                 ring_n[d] += 1
                 if post_on[d]:
-                    _seg_add(post[d], ti, dc[i, d], w[i, d], xx[d], dcvar[i, d])
+                    _seg_add(post[d], ti, dc[i, d], w[i, d], dcvar[i, d])
                     if post[d, 2] > 0.0 and post[d, 1] / post[d, 0] >= 0.5 * avg_s:
-                        _calibrate(pre[d], post[d], radius[d], floor, reject, cal_t, cal_b, cal_n, pending, d)
                         post_on[d] = False
+                        tr, o, usable = _reversal_rate(pre[d], post[d], radius[d], floor)
+                        if usable:
+                            rev_t[d] = tr
+                            rev_o[d] = o
+                            done[d] = True
                 continue
             # direction changed: the old phase's last avg_s seconds are the "before" side
             for k in range(_SEG):
@@ -217,19 +228,32 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
                 k = (ring_n[d] - 1 - j) % cap
                 if ring[d, k, 0] < t_last - avg_s:
                     break
-                _seg_add(pre[d], ring[d, k, 0], ring[d, k, 1], ring[d, k, 2], ring[d, k, 3], ring[d, k, 4])
+                _seg_add(pre[d], ring[d, k, 0], ring[d, k, 1], ring[d, k, 2], ring[d, k, 3])
             post_on[d] = pre[d, 0] >= 2 and ti - t_last <= max_gap_s
             if post_on[d]:
-                _seg_add(post[d], ti, dc[i, d], w[i, d], xx[d], dcvar[i, d])
-            ring_n[d] = 0
-            k = 0
-            ring[d, k, 0] = ti
-            ring[d, k, 1] = dc[i, d]
-            ring[d, k, 2] = w[i, d]
-            ring[d, k, 3] = xx[d]
-            ring[d, k, 4] = dcvar[i, d]
+                _seg_add(post[d], ti, dc[i, d], w[i, d], dcvar[i, d])
+            ring[d, 0, 0] = ti
+            ring[d, 0, 1] = dc[i, d]
+            ring[d, 0, 2] = w[i, d]
+            ring[d, 0, 3] = dcvar[i, d]
             ring_n[d] = 1
             pol[d] = sgn
+        # the cross-axis term of a reversal's bias: the other axes' latest rate estimates, or before
+        # they have any, their rates from the same reversal (which need no bias)
+        for d in range(3):
+            if not done[d]:
+                continue
+            cross = 0.0
+            for other in ((d + 1) % 3, (d + 2) % 3):
+                if np.isfinite(last_om[other]):
+                    o_other = last_om[other]
+                elif abs(rev_t[other] - rev_t[d]) <= avg_s:
+                    o_other = rev_o[other]
+                else:
+                    o_other = 0.0
+                cross += 0.5 * radius[d] * o_other * o_other
+            b = _reversal_bias(pre[d], post[d], radius[d], rev_o[d], cross)
+            _accept(cal_t, cal_b, cal_n, pending, d, rev_t[d], b, reject)
 
 
 class RateFromDC:
@@ -245,8 +269,10 @@ class RateFromDC:
         self._cal_b = np.zeros((3, params.bias_fit_points))
         self._cal_n = np.zeros(3, np.int64)
         self._pending = np.zeros((3, 3))
+        self._rev_t = np.full(3, -np.inf)
+        self._rev_o = np.zeros(3)
         self._pol = np.zeros(3, np.int64)
-        self._ring = np.zeros((3, cap, 5))
+        self._ring = np.zeros((3, cap, 4))
         self._ring_n = np.zeros(3, np.int64)
         self._pre = np.zeros((3, _SEG))
         self._post = np.zeros((3, _SEG))
@@ -268,7 +294,7 @@ class RateFromDC:
                      np.ascontiguousarray(dc_var, f64), self.radius, p.calibration_s, p.reversal,
                      p.reversal_average_s, p.reversal_max_gap_s, p.reversal_steady_m_s2,
                      p.reversal_reject_m_s2, self._sf, self._cal, self._cal_t, self._cal_b, self._cal_n,
-                     self._pending, self._pol, self._ring, self._ring_n, self._pre, self._post, self._post_on,
+                     self._pending, self._rev_t, self._rev_o, self._pol, self._ring, self._ring_n, self._pre, self._post, self._post_on,
                      self._last, omega, reason)
         return omega, reason
 

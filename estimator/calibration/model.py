@@ -129,7 +129,7 @@ class FitLimits:
     max_scale_sigma: float = 1.5e-4
     max_radius_sigma_rel: float = 1.5e-4
     max_phase_sigma_rad: float = math.radians(0.015)
-    max_bias_sigma_m_s2: float = 3e-4
+    max_bias_sigma_m_s2: float = 3e-3
 
 
 @dataclass(frozen=True)

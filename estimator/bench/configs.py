@@ -1,0 +1,71 @@
+"""The estimator configurations a benchmark compares: every method with its parameter sets
+(window length, output rate, filter tuning)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from estimator import Estimator, make_estimator
+from rigcore.riginfo import RigInfo
+
+
+@dataclass(frozen=True)
+class Config:
+    """One method with one parameter set."""
+
+    method: str
+    params: tuple[tuple[str, object], ...] = ()
+
+    @property
+    def param_dict(self) -> dict:
+        return dict(self.params)
+
+    @property
+    def label(self) -> str:
+        """Short name for charts: the method and its non-default benchmark parameters."""
+        parts = []
+        for key, value in self.params:
+            if key in _LABELS:
+                parts.append(f"{_LABELS[key]}={'on' if value is True else f'{value:g}'}")
+        return " ".join([self.method] + parts)
+
+    @property
+    def uses_fixed(self) -> bool:
+        """Strapdown reads the fixed twins instead of the disc sensors."""
+        return self.method == "strapdown"
+
+    def make(self, rig: RigInfo) -> Estimator:
+        return make_estimator(self.method, rig, **self.param_dict)
+
+
+def config(method: str, **params) -> Config:
+    return Config(method, tuple(sorted(params.items())))
+
+
+_LABELS = {"window_turns": "K", "rate_hz": "out", "accel_process_noise": "qa", "bias_process_noise": "qb",
+           "harmonics_2w": "2w"}
+
+
+def bench_configs(quick: bool = False) -> list[Config]:
+    """The benchmark grid; `quick` keeps the extremes and the defaults of each axis."""
+    windows = (1, 4, 16) if quick else (1, 2, 4, 8, 16)
+    demod_rates = (100.0,) if quick else (50.0, 100.0, 400.0)
+    qas = (0.005, 0.05, 0.5) if quick else (0.005, 0.02, 0.05, 0.2, 0.5, 2.0)
+    qbs = (0.01,) if quick else (0.01, 1.0)
+    out = [config("quarter-turn")]
+    out += [config("demod", window_turns=k, rate_hz=r) for k in windows for r in demod_rates]
+    out += [config("demod", window_turns=4, rate_hz=100.0, harmonics_2w=True)]
+    out += [kalman(qa, qb) for qa in qas for qb in qbs]
+    if not quick:
+        out += [kalman(0.05, 0.01, rate_hz=400.0)]
+    out += [config("strapdown"), config("strapdown", rate_hz=100.0)]
+    if not quick:
+        out += [config("strapdown", rate_hz=400.0)]
+    return out
+
+
+def kalman(accel_process_noise: float, bias_process_noise: float, rate_hz: float = 100.0) -> Config:
+    """A kalman tuning, with its validity gate on the posterior std at about three times the
+    steady-state std of that tuning (which grows like the square root of accel_process_noise), so
+    that the gate flags the start-up transient but not the steady state of a fast tuning."""
+    return config("kalman", accel_process_noise=accel_process_noise, bias_process_noise=bias_process_noise,
+                  rate_hz=rate_hz, max_accel_std_m_s2=max(0.05, 0.4 * accel_process_noise ** 0.5))

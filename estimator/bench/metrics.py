@@ -1,0 +1,110 @@
+"""Accuracy and latency of a configuration: RMS error against the truth, its ratio to the
+Cramer-Rao bound, and group delay and settling time from the step response.
+
+Cramer-Rao bound. Disc d reads A_p cos theta + A_q sin theta + DC + noise (variance s_d^2).
+Over whole turns the least-squares fit of [cos, sin, 1] to N samples gives each coefficient the
+variance 2 s_d^2 / N, which is the bound for unbiased estimates from those N samples; the two
+discs that see a body axis fused by inverse variance give 2 / (N (1/s_a^2 + 1/s_b^2)), i.e.
+s^2 / N for equal sensors. N is the number of samples per disc the rig delivers within the
+configuration's span: a whole turn for quarter-turn, K turns for demod, 1/rate_hz (or one
+sample) for strapdown (fixed sensors give s^2 / N directly), and for kalman, which has no finite
+window, twice its measured group delay (a boxcar of N samples has a group delay of N/2 samples).
+The ratio reported is mean-square error / bound (1 = efficient for the data spanned).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from estimator.fusion import COS_DISC, SIN_DISC
+
+from .configs import Config
+from .scenes import STEP_AT_S, STEP_M_S2, SimRun, noise_var_m2_s4, samples_per_s, turn_s
+
+SETTLE_BAND = 0.02
+"""Settled: within this fraction of the step of the final value, for good."""
+WARMUP_S = 1.0
+"""Estimates referring to the first second are not scored (every method starts from nothing)."""
+
+
+def scored(est, run: SimRun, warmup_s: float = WARMUP_S) -> tuple[np.ndarray, float]:
+    """(errors (M, 3) against the truth of the valid estimates referring to [warmup_s, end),
+    fraction of the estimates in that span that are valid)."""
+    e = est
+    span = (e.t_s >= warmup_s) & (e.t_s < run.duration_s)
+    ok = span & e.valid & np.isfinite(e.accel_m_s2).all(axis=1)
+    err = e.accel_m_s2[ok] - run.truth_accel_m_s2(e.t_s[ok])
+    return err, float(ok.sum() / span.sum()) if span.any() else 0.0
+
+
+def rms(err: np.ndarray, axis=None):
+    if err.size == 0:
+        return math.nan if axis is None else np.full(err.shape[1], math.nan)
+    return np.sqrt(np.mean(err * err, axis=axis))
+
+
+def span_s(cfg: Config, run: SimRun, group_delay_s: float) -> float:
+    """The time span of data behind one estimate (see the module docstring)."""
+    p = cfg.param_dict
+    if cfg.method == "quarter-turn":
+        return turn_s(run)
+    if cfg.method == "demod":
+        return p.get("window_turns", 4) * turn_s(run)
+    if cfg.method == "strapdown":
+        rate = p.get("rate_hz")
+        return 1.0 / samples_per_s(run) if rate is None else 1.0 / rate
+    return 2.0 * group_delay_s
+
+
+def crb_m2_s4(cfg: Config, run: SimRun, group_delay_s: float) -> float:
+    """Mean over the body axes of the per-axis Cramer-Rao bound (variance, (m/s^2)^2)."""
+    n = max(1.0, span_s(cfg, run, group_delay_s) * samples_per_s(run))
+    var = noise_var_m2_s4(run.scene)
+    if not np.all(var > 0):
+        return math.nan
+    if cfg.uses_fixed:
+        return float(np.mean(var / n))
+    per_axis = [2.0 / (n * (1.0 / var[COS_DISC[a]] + 1.0 / var[SIN_DISC[a]])) for a in range(3)]
+    return float(np.mean(per_axis))
+
+
+def step_response(out, run: SimRun) -> tuple[np.ndarray, np.ndarray]:
+    """(availability times, normalised response (M, 3)) of the valid estimates, in time order.
+
+    Response = (estimate - value before the step) / step, per body axis, so 0 before and 1 after.
+    """
+    e, t_av = out.estimates, out.available_s
+    ok = e.valid & np.isfinite(e.accel_m_s2).all(axis=1) & np.isfinite(t_av)
+    t_av, a = t_av[ok], e.accel_m_s2[ok]
+    before = run.truth_accel_m_s2(np.array([0.5 * STEP_AT_S]))[0]
+    order = np.argsort(t_av, kind="stable")
+    return t_av[order], (a[order] - before) / STEP_M_S2
+
+
+def group_delay_s(t_av: np.ndarray, resp: np.ndarray, t_end_s: float, final_s: float = 1.0) -> float:
+    """Centroid of the impulse response: the integral of (g - step response) / g after the step,
+    g the final value (mean over the last final_s), with the output held between estimates (what a
+    consumer of the stream sees). Mean over the axes; NaN without estimates on both sides."""
+    after = t_av >= STEP_AT_S
+    if not np.any(after) or not np.any(t_av < STEP_AT_S):
+        return math.nan
+    final = np.mean(resp[t_av >= t_end_s - final_s], axis=0)
+    knots = np.concatenate([[STEP_AT_S], t_av[after], [t_end_s]])
+    held = np.vstack([resp[~after][-1:], resp[after]])  # until the first estimate after the step
+    widths = np.diff(knots)[:, None]
+    return float(np.mean(np.sum((final - held) * widths, axis=0) / final))
+
+
+def settling_s(t_av: np.ndarray, resp: np.ndarray, band: float = SETTLE_BAND) -> float:
+    """Time from the step until every axis stays within `band` of 1 (NaN if it never does)."""
+    outside = np.any(np.abs(resp - 1.0) > band, axis=1)
+    late = t_av >= STEP_AT_S
+    if not np.any(late) or outside[-1]:
+        return math.nan
+    last_out = np.nonzero(outside & late)[0]
+    if len(last_out) == 0:
+        first = np.nonzero(late)[0][0]
+        return float(t_av[first] - STEP_AT_S)
+    nxt = last_out[-1] + 1
+    return float(t_av[nxt] - STEP_AT_S)

@@ -1,0 +1,89 @@
+"""Same input, same output whatever the chunking: random chunk sizes against one batch, every
+method, on simulated data with spin reversals, quarter-turn sampling and lost samples."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from estimator_support import fixed_batch, run, run_chunked, simulate
+from rigcore.batch import SampleBatch
+
+FIELDS = ("t_s", "accel_m_s2", "omega_rad_s", "dc_m_s2")
+
+
+def _with_gaps(batch: SampleBatch) -> SampleBatch:
+    """Drop a few runs of rows (lost samples: sequence-number jumps)."""
+    keep = np.ones(len(batch), bool)
+    for start, n in ((3000, 40), (9000, 1), (14000, 700)):
+        keep[start:start + n] = False
+    idx = np.flatnonzero(keep)
+    return SampleBatch(batch.t_s[idx], batch.accel_m_s2[idx], batch.angle_rad[idx],
+                       batch.disc_rate_rad_s[idx], batch.seq[idx])
+
+
+def _inputs():
+    rig, block = simulate("rate-steps", duration_s=5.0)
+    gappy = _with_gaps(block.samples)
+    rig_q, block_q = simulate("paper-table1", duration_s=20.0)
+    return {
+        "demod": (rig, gappy, {"window_turns": 3, "calibration_s": 0.5}),
+        "demod-2w": (rig, gappy, {"harmonics_2w": True, "trend": False, "rate_hz": 333.0}),
+        "demod-quarter": (rig_q, block_q.samples, {"window_turns": 2}),
+        "kalman": (rig, gappy, {}),
+        "quarter-turn": (rig, gappy, {}),
+        "quarter-turn-quarter": (rig_q, block_q.samples, {"calibration_s": 1.0}),
+        "strapdown": (rig, fixed_batch(block), {}),
+        "strapdown-avg": (rig, _with_gaps(fixed_batch(block)), {"rate_hz": 37.0}),
+    }
+
+
+INPUTS = _inputs()
+ONE_SHOT = {}
+
+
+def _one_shot(case):
+    if case not in ONE_SHOT:
+        rig, batch, params = INPUTS[case]
+        ONE_SHOT[case] = run(_method(case), rig, batch, **params)
+    return ONE_SHOT[case]
+
+
+def _method(case: str) -> str:
+    return "quarter-turn" if case.startswith("quarter-turn") else case.split("-")[0]
+
+
+def _check_same(ref, got):
+    assert len(ref) > 20 and len(got) == len(ref)
+    for f in FIELDS:
+        a, b = getattr(ref, f), getattr(got, f)
+        assert np.array_equal(np.isnan(a), np.isnan(b)), f
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12, equal_nan=True, err_msg=f)
+    assert np.array_equal(ref.valid, got.valid) and np.array_equal(ref.reason, got.reason)
+
+
+@pytest.mark.parametrize("case", list(INPUTS))
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sizes=st.lists(st.one_of(st.integers(1, 5), st.integers(6, 400), st.integers(401, 3000)),
+                      min_size=1, max_size=30))
+def test_output_does_not_depend_on_chunking(case, sizes):
+    """Chunks of the drawn sizes (boundaries anywhere), then the rest in chunks of 4096 rows."""
+    rig, batch, params = INPUTS[case]
+    _check_same(_one_shot(case), run_chunked(_method(case), rig, batch, sizes, rest=4096, **params))
+
+
+@pytest.mark.parametrize("case", list(INPUTS))
+def test_one_to_three_rows_at_a_time(case):
+    rig, batch, params = INPUTS[case]
+    part = batch.slice(0, 6000 if rig.odr_hz else len(batch))
+    _check_same(run(_method(case), rig, part, **params), run_chunked(_method(case), rig, part, [1, 2, 3], **params))
+
+
+def test_the_inputs_exercise_what_they_should():
+    from estimator import Invalid
+
+    gaps = _one_shot("demod")
+    assert (gaps.reason & Invalid.GAP).any() and (gaps.reason & Invalid.REVERSING).any()
+    assert np.isfinite(gaps.omega_rad_s).any() and gaps.valid.mean() > 0.5
+    assert _one_shot("quarter-turn-quarter").valid.mean() > 0.95
