@@ -66,19 +66,21 @@ class AcquireProcess:
             self.proc.wait()
 
 
-def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s) -> int:
-    """Every row of the log's first segment is the Simulator's row of the same sequence number
-    (same scene and seed, rates commanded at model time 0), to the wire's quantisation; returns
-    the number of rows checked."""
-    seg = log.segments()
-    seq = log.column("samples/seq", 0, log.n_samples)
-    n = int(seq.max()) + 1 if len(seq) else 0
-    ref, info = reference_rows(scene, n, rates_rad_s)
-    mine = seg == 0
-    idx = seq[mine]
-    t = log.column("samples/t", 0, log.n_samples)[mine]
-    accel = log.column("samples/accel", 0, log.n_samples)[mine]
-    angle = log.column("samples/angle", 0, log.n_samples)[mine]
+def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by: str = "seq") -> int:
+    """Every row is the Simulator's row of the same model index (same scene and seed, rates
+    commanded at model time 0), to the wire's quantisation; returns the number of rows checked.
+    `by="seq"`: the index is the sequence number (rows of the first segment); `by="time"`: the
+    index follows from the device time (every row; the rig did not reboot)."""
+    n = log.n_samples
+    t = log.column("samples/t", 0, n)
+    if by == "seq":
+        mine = log.segments() == 0
+        idx = log.column("samples/seq", 0, n)[mine]
+    else:
+        mine = np.ones(n, dtype=bool)
+        idx = np.rint(t * log.rig_info.odr_hz).astype(np.int64)
+    ref, info = reference_rows(scene, int(idx.max()) + 1 if len(idx) else 0, rates_rad_s)
+    t, accel, angle = t[mine], log.column("samples/accel", 0, n)[mine], log.column("samples/angle", 0, n)[mine]
     lsb = info.accel_lsb_m_s2
     assert np.max(np.abs(t - ref.t_s[idx])) <= 0.5e-6
     assert np.max(np.abs(accel - ref.accel_m_s2[idx])) <= 0.5 * lsb * (1 + 1e-9)
