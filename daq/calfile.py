@@ -9,10 +9,11 @@ from pathlib import Path
 
 import tomli_w
 
-from estimator.calibration import Calibration
+from estimator.calibration import Calibration, check_rig
 from estimator.calibration.model import DISC_KEYS, FORMAT_VERSION
 from rigcore.constants import AXES
 from rigcore.errors import UserError
+from rigcore.riginfo import RigInfo
 
 FORMAT_NAME = "rig-calibration"
 _TOP_KEYS = ("format", "format_version", "serial_number", "created_utc", "software_version", "nominal_radius_m",
@@ -157,3 +158,10 @@ def _typed(v, kind: str, where: str, fail):
     if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
         fail(where, "expected a list of strings")
     return v
+
+
+def load_for_rig(path: str | os.PathLike, rig: RigInfo) -> Calibration:
+    """Read `path` and refuse it unless it calibrates `rig`: what `--cal` does."""
+    cal = read_calibration(path)
+    check_rig(cal, rig, str(path))
+    return cal

@@ -63,6 +63,10 @@ def fit_calibration(sweeps: list[Sweep], rig: RigInfo, gravity_m_s2: float = STA
     grav = fit_gravity(meas, covs, attitudes, gravity_m_s2)
     if grav.unobservable:
         problems.append("not observable: " + ", ".join(grav.unobservable) + _observability_hint(sweeps))
+    if grav.dof > 0 and grav.chi2 / grav.dof > limits.max_reduced_chi2 and not moving:
+        problems.append(f"the discs' gravity amplitudes fit no gravity vector of {gravity_m_s2:g} m/s^2 per pose "
+                        f"(scatter {grav.chi2 / grav.dof:.3g} x the noise): wrong --attitude or --g, or the rig "
+                        "moved within a sweep")
     discs = tuple(_disc(stage1[d], grav, d, len(sweeps), warnings) for d in range(3))
     if not grav.unobservable and not moving:  # precision means little for a rig that moved
         problems += _precision_problems(discs, grav, limits)
@@ -102,7 +106,7 @@ def _motion_problems(stage1: list[DiscFit], limits: FitLimits, rig: RigInfo) -> 
                        f"{f.reduced_chi2_dc:.3g} x the noise): the rig moved or the bias jumped")
         om, om_sigma = f.body_rate_rad_s
         if abs(om) > limits.max_body_rate_rad_s and abs(om) > 5.0 * om_sigma:
-            out.append(f"disc {axis}: the body turned at {om:.3g} rad/s about the disc axis during the sweep")
+            out.append(f"disc {axis}: the body turned at {om:.2g} rad/s about the disc axis during the sweep")
         if f.max_abs_reading_m_s2 >= SATURATION_FRACTION * rig.accel_full_scale_m_s2:
             out.append(f"disc {axis}: readings reach the full scale ({rig.accel_full_scale_m_s2:g} m/s^2): "
                        f"use lower speeds")
