@@ -56,3 +56,24 @@ def true_values(sc) -> list[dict]:
     return [{"radius_m": sc.discs[d].radius_m, "scale_error": sc.sensors[d].scale_error,
              "bias_m_s2": sc.sensors[d].bias_m_s2,
              "phase_offset_rad": sc.discs[d].encoder_offset_rad - sc.rig.encoder_offset_rad[d]} for d in range(3)]
+
+
+TOLERANCE = {"radius_m": ("rel", 5e-4), "scale_error": ("abs", 5e-4), "bias_m_s2": ("abs", 9.80665e-3),
+             "phase_offset_rad": ("abs", math.radians(0.05))}
+"""The accuracy a calibration must reach: 0.05 % radius and scale, 1 mg bias, 0.05 degree phase."""
+SIGMA = {"radius_m": "radius_sigma_m", "scale_error": "scale_error_sigma", "bias_m_s2": "bias_sigma_m_s2",
+         "phase_offset_rad": "phase_offset_sigma_rad"}
+
+
+def check_against_truth(discs, sc) -> None:
+    """Every fitted value within the target accuracy and within 3 of its sigmas of the truth, and
+    every sigma small enough that 3 sigma is inside the target."""
+    for d, truth in enumerate(true_values(sc)):
+        got = discs[d]
+        for key, (kind, tol) in TOLERANCE.items():
+            err = getattr(got, key) - truth[key]
+            sigma = getattr(got, SIGMA[key])
+            scale = truth[key] if kind == "rel" else 1.0
+            assert abs(err) < tol * scale, (d, key, err)
+            assert abs(err) < 3.0 * sigma, (d, key, err, sigma)
+            assert 0 < sigma < tol * scale / 3.0, (d, key, sigma)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration_support import (DIAGONAL_DEG, OFFSET_ERROR_DEG, SCALE_ERROR, TRUE_RADIUS_M, rig_table, scene,
-                                 simulated_sweep, true_values)
+from calibration_support import (DIAGONAL_DEG, OFFSET_ERROR_DEG, SCALE_ERROR, SIGMA, TOLERANCE, TRUE_RADIUS_M,
+                                 check_against_truth, rig_table, scene, simulated_sweep, true_values)
 from daq.calcompare import RigErrors, calibrate_simulated, compare, with_rig_errors
 from daq.calsweep import SimulatorRig, record_sweep
 from estimator.calibration import (FitLimits, apply_calibration, calibrated_rig_info, find_dwells,
@@ -22,32 +22,15 @@ from mock_hw.model.motion import world_to_body
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.errors import UserError
 
-TOLERANCE = {"radius_m": ("rel", 5e-4), "scale_error": ("abs", 5e-4), "bias_m_s2": ("abs", 9.80665e-3),
-             "phase_offset_rad": ("abs", math.radians(0.05))}
-"""The accuracy a calibration must reach: 0.05 % radius and scale, 1 mg bias, 0.05 degree phase."""
-SIGMA = {"radius_m": "radius_sigma_m", "scale_error": "scale_error_sigma", "bias_m_s2": "bias_sigma_m_s2",
-         "phase_offset_rad": "phase_offset_sigma_rad"}
-REPO = Path(__file__).resolve().parents[1]
 NO_LIMITS = FitLimits(max_scale_sigma=1.0, max_radius_sigma_rel=1.0, max_phase_sigma_rad=1.0, max_bias_sigma_m_s2=1.0)
-
-
-def check_against_truth(result, sc) -> None:
-    assert result.reliable, result.problems
-    for d, truth in enumerate(true_values(sc)):
-        got = result.discs[d]
-        for key, (kind, tol) in TOLERANCE.items():
-            err = getattr(got, key) - truth[key]
-            sigma = getattr(got, SIGMA[key])
-            scale = truth[key] if kind == "rel" else 1.0
-            assert abs(err) < tol * scale, (d, key, err)
-            assert abs(err) < 3.0 * sigma, (d, key, err, sigma)
-            assert 0 < sigma < tol * scale / 3.0, (d, key, sigma)
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_fit_recovers_the_true_values_within_the_targets_and_3_sigma():
     sc, info, sweep = simulated_sweep(rig_table())
     result = fit_calibration([sweep], info)
-    check_against_truth(result, sc)
+    assert result.reliable, result.problems
+    check_against_truth(result.discs, sc)
     assert result.summary.attitude_known and result.summary.poses == 1
     assert len(result.summary.speeds_rad_s) == 10 and result.summary.dwells == 10
 
@@ -56,7 +39,8 @@ def test_two_poses_of_unknown_attitude_give_everything():
     sc, info, a = simulated_sweep(rig_table(seed=1), attitude_deg=None)
     _, _, b = simulated_sweep(rig_table(seed=2, attitude_deg=(-30.0, 50.0)), attitude_deg=None)
     result = fit_calibration([a, b], info)
-    check_against_truth(result, sc)
+    assert result.reliable, result.problems
+    check_against_truth(result.discs, sc)
     for (roll, pitch), want in zip(result.summary.attitudes_deg, (DIAGONAL_DEG, (-30.0, 50.0))):
         assert abs(roll - want[0]) < 0.01 and abs(pitch - want[1]) < 0.01
 

@@ -8,8 +8,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
 from estimator import make_estimator, method_names
+from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
 
 HELP = "run estimators over recorded logs; writes one estimates file per input"
@@ -28,6 +30,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="inputs processed in parallel")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--cal", type=Path, metavar="CAL.toml",
+                   help="apply this calibration (from rig calibrate) to the samples and the rig description")
 
 
 def _params(args: argparse.Namespace) -> dict:
@@ -54,17 +58,25 @@ def _outputs(args: argparse.Namespace) -> list[Path]:
 
 
 def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
-                   overwrite: bool = False, progress: bool = True) -> dict[str, int]:
-    """Stream `src` through each method into `dst`; returns estimates written per method."""
+                   overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
+    """Stream `src` through each method into `dst`; returns estimates written per method. With
+    `calibration` (a calibration file of the log's rig), the samples the estimators see are
+    calibrated (not the strapdown reference, which has no discs)."""
     counts = {m: 0 for m in methods}
     with LogReader(src) as log:
         rig = log.rig_info
         if rig is None:
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
-        estimators = {m: make_estimator(m, rig, **params) for m in methods}
+        cal = load_for_rig(calibration, rig) if calibration is not None else None
+        est_rig = calibrated_rig_info(rig, cal) if cal is not None else rig
+        estimators = {m: make_estimator(m, rig if m == "strapdown" else est_rig, **params) for m in methods}
         attrs = {"input": str(src), "methods": methods, "parameters": params, "rig": rig.to_dict()}
+        if cal is not None:
+            attrs["calibration"] = calibration_json(cal)
         sources = {"reference" if m == "strapdown" else "samples" for m in methods}
         streams = {src_name: log.iter_batches(CHUNK_ROWS, accel_from=src_name) for src_name in sources}
+        if cal is not None and "samples" in streams:
+            streams["samples"] = (apply_calibration(b, cal) for b in streams["samples"])
         with EstimatesWriter(dst, methods=methods, attrs=attrs, overwrite=overwrite) as out, \
                 tqdm(total=log.n_samples, unit="samples", unit_scale=True,
                      disable=None if progress else True, desc=src.name, leave=False) as bar:
@@ -83,8 +95,9 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
 
 
 def _job(item: tuple) -> tuple[Path, dict[str, int]]:
-    src, dst, methods, params, overwrite, progress = item
-    return dst, reprocess_file(src, dst, methods, params, overwrite=overwrite, progress=progress)
+    src, dst, methods, params, overwrite, progress, calibration = item
+    return dst, reprocess_file(src, dst, methods, params, overwrite=overwrite, progress=progress,
+                               calibration=calibration)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,7 +111,13 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"{dst}: file exists (use --overwrite to replace it)")
         if dst.resolve() == src.resolve():
             raise UserError(f"{dst}: the output would replace the input")
-    items = [(s, d, methods, params, args.overwrite, not args.quiet) for s, d in zip(args.inputs, outputs)]
+    if args.cal is not None:  # a bad file, or one of another rig, is refused before any work
+        cal = read_calibration(args.cal)
+        for src in args.inputs:
+            with LogReader(src) as log:
+                if log.rig_info is not None:
+                    check_rig(cal, log.rig_info, f"{args.cal} (for {src})")
+    items = [(s, d, methods, params, args.overwrite, not args.quiet, args.cal) for s, d in zip(args.inputs, outputs)]
     if args.jobs < 1:
         raise UserError("-j must be at least 1")
     if args.jobs == 1 or len(items) == 1:

@@ -1,0 +1,225 @@
+"""`rig calibrate` end to end against `rig mock` (as fast as possible, pty and slcan), recorded
+sweeps (`--log`, `--from-log`), calibration files, and `rig reprocess --cal`."""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+import tomli_w
+
+from calibration_support import DIAGONAL_DEG, check_against_truth, rig_table, scene, true_values
+from daq.cli import main
+from daq.calfile import CalibrationFileError, read_calibration, to_toml_dict, write_calibration
+from daq.layout import LogReader
+from mock_hw.emulator import EmulatorConfig
+from mock_hw.serve import virtual_rig
+from mock_support import RigMockProcess, write_scene
+
+ATTITUDE = f"{DIAGONAL_DEG[0]},{DIAGONAL_DEG[1]}"
+
+
+def rig(*args) -> subprocess.CompletedProcess:
+    """`rig ARGS...` run in this process (the CLI entry point; no interpreter start-up per call)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse
+            code = exc.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def one_line_error(p: subprocess.CompletedProcess, *needles: str) -> None:
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and all(n in lines[0] for n in needles), p.stderr
+
+
+@pytest.fixture(scope="module")
+def mock_rig(tmp_path_factory):
+    """`rig mock --fast` of the miscalibrated rig at rest in the diagonal pose (one pty, served to
+    one host after another); yields (url, scene table)."""
+    tmp = tmp_path_factory.mktemp("calmock")
+    table = rig_table(odr_hz=2000.0)
+    path = write_scene(tmp / "rig.toml", table)
+    mock = RigMockProcess(path, ["--pty", "--fast"], tmp / "faults.json")
+    yield mock.url, table
+    mock.stop()
+
+
+@pytest.fixture(scope="module")
+def calibrated(mock_rig, tmp_path_factory):
+    """One `rig calibrate --port` run with --log: (result, cal path, log path)."""
+    url, _ = mock_rig
+    tmp = tmp_path_factory.mktemp("cal")
+    cal, log = tmp / "cal.toml", tmp / "sweep.h5"
+    p = rig("calibrate", "--port", url, "-o", cal, "--attitude", ATTITUDE, "--dwell-s", "1", "--log", log)
+    return p, cal, log
+
+
+def test_calibrate_through_the_mock_finds_the_scenes_true_values(calibrated, mock_rig):
+    p, cal_path, _ = calibrated
+    assert p.returncode == 0, p.stderr
+    assert f"{cal_path}: calibration of rig CAL-0001 written" in p.stdout
+    cal = read_calibration(cal_path)
+    assert cal.serial_number == "CAL-0001" and cal.format_version == 1 and cal.created_utc.endswith("Z")
+    assert cal.nominal_radius_m == (0.005, 0.005, 0.005)
+    check_against_truth(cal.discs, scene(mock_rig[1]))
+
+
+def test_the_recorded_sweep_gives_the_same_calibration(calibrated, tmp_path):
+    _, cal_path, log_path = calibrated
+    with LogReader(log_path) as log:
+        assert log.complete and log.rig_info.serial_number == "CAL-0001"
+        session = log.attr("session")
+        assert session["kind"] == "calibration-sweep" and session["attitude_deg"] == list(DIAGONAL_DEG)
+        commands = [e for e in log.events() if e["kind"] == "speed_command"]
+        assert [e["rates_rad_s"][0] for e in commands] == session["speeds_rad_s"] + [0.0]
+    again = tmp_path / "again.toml"
+    p = rig("calibrate", "--from-log", log_path, "-o", again)  # the attitude recorded with the sweep
+    assert p.returncode == 0, p.stderr
+    assert read_calibration(again).discs == read_calibration(cal_path).discs
+
+
+def test_a_sweep_with_too_few_speeds_is_not_written(mock_rig, tmp_path):
+    out = tmp_path / "cal.toml"
+    p = rig("calibrate", "--port", mock_rig[0], "-o", out, "--attitude", ATTITUDE, "--speeds", "50,80",
+            "--dwell-s", "0.5")
+    assert p.returncode == 3 and not out.exists()
+    assert "unreliable: disc x: too few speeds: 2 distinct |rate| level(s)" in p.stderr
+    assert f"{out} not written" in p.stderr
+
+
+def test_one_pose_without_attitude_is_not_written(calibrated, tmp_path):
+    out = tmp_path / "cal.toml"
+    p = rig("calibrate", "--from-log", calibrated[2], "--attitude", "0,0", "-o", out)
+    assert p.returncode == 3 and not out.exists() and "scale z, phase z" in p.stderr
+
+
+def test_calibrate_over_virtual_can(tmp_path):
+    table = rig_table(odr_hz=1000.0, serial="CAL-CAN")
+    out = tmp_path / "cal.toml"
+    with virtual_rig(scene(table), "calibration-test", EmulatorConfig(realtime=False), unbounded=True):
+        p = rig("calibrate", "--can", "virtual:calibration-test", "-o", out, "--attitude", ATTITUDE, "--dwell-s", "1")
+    assert p.returncode == 0, p.stderr
+    check_against_truth(read_calibration(out).discs, scene(table))
+
+
+def test_a_rig_moving_during_calibration_is_refused(tmp_path):
+    motion = {"kind": "sines", "accel_offset_m_s2": [5.66, 5.66, 5.66], "accel_amp_m_s2": [0.0, 0.05, 0.0],
+              "accel_freq_hz": [0.0, 0.4, 0.0]}
+    mock = RigMockProcess(write_scene(tmp_path / "moving.toml", rig_table(odr_hz=1000.0, motion=motion)),
+                          ["--pty", "--fast"], tmp_path / "faults.json")
+    try:
+        out, log = tmp_path / "cal.toml", tmp_path / "sweep.h5"
+        p = rig("calibrate", "--port", mock.url, "-o", out, "--attitude", ATTITUDE, "--dwell-s", "1", "--log", log)
+    finally:
+        mock.stop()
+    assert p.returncode == 3 and not out.exists()
+    assert "the rig moved" in p.stderr and log.exists()  # the sweep is kept for diagnosis
+
+
+def test_user_mistakes_are_one_line_exit_2(calibrated, tmp_path):
+    _, cal_path, log_path = calibrated
+    one_line_error(rig("calibrate", "--from-log", log_path, "-o", cal_path), str(cal_path), "--overwrite")
+    one_line_error(rig("calibrate", "--from-log", tmp_path / "nope.h5", "-o", tmp_path / "c.toml"), "nope.h5")
+    one_line_error(rig("calibrate", "--from-log", log_path, "--attitude", "1,2", "--attitude", "3,4",
+                       "-o", tmp_path / "c.toml"), "--attitude")
+    one_line_error(rig("calibrate", "--port", "/dev/nonexistent-rig", "-o", tmp_path / "c.toml"),
+                   "/dev/nonexistent-rig")
+    p = rig("calibrate", "--port", "x", "-o", tmp_path / "c.toml", "--dwell-s", "-1")
+    assert p.returncode == 2 and "--dwell-s" in p.stderr
+
+
+# --- calibration files ------------------------------------------------------------------------
+def test_calibration_file_round_trip(calibrated, tmp_path):
+    cal = read_calibration(calibrated[1])
+    path = tmp_path / "copy.toml"
+    write_calibration(path, cal)
+    assert read_calibration(path) == cal
+    with pytest.raises(Exception, match="file exists"):
+        write_calibration(path, cal)
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda d: d.update(format_version=2), "format_version: version 2 is not supported"),
+    (lambda d: d["disc"]["y"].pop("scale_error"), "[disc.y] scale_error: missing"),
+    (lambda d: d["disc"]["z"].update(radius_m="5 mm"), "[disc.z] radius_m: missing, or not a number"),
+    (lambda d: d["disc"]["x"].update(radius_sigma_m=-1.0), "[disc.x] radius_sigma_m: must be >= 0"),
+    (lambda d: d["fit"].update(colour="red"), "[fit] colour: unknown key"),
+    (lambda d: d.update(serial_number=7), "serial_number: missing, or not a string"),
+])
+def test_bad_calibration_files_name_the_file_and_key(calibrated, tmp_path, edit, needle):
+    data = to_toml_dict(read_calibration(calibrated[1]))
+    edit(data)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tomli_w.dumps(data))
+    with pytest.raises(CalibrationFileError) as info:
+        read_calibration(bad)
+    assert str(info.value).startswith(f"{bad}: ") and needle in str(info.value)
+
+
+# --- applying a calibration: rig reprocess --cal ------------------------------------------------
+@pytest.fixture(scope="module")
+def flight_log(mock_rig, tmp_path_factory):
+    """`rig sim` of the same (miscalibrated) rig turning on a rate table, discs spinning, with spin
+    reversal; and the same run on the ideal rig."""
+    tmp = tmp_path_factory.mktemp("flight")
+    paths = {}
+    for name, ideal in (("run", False), ("ideal", True)):
+        table = rig_table(odr_hz=2000.0, motion={"kind": "rate-table", "steps_rad_s": [0.0, 1.0, -2.0],
+                                                 "axes": "x", "step_s": 3.0, "roll_deg": 10.0})
+        table["duration_s"] = 9.0
+        table["rig"].update(disc_rate_rad_s=100.0, spin_reversal_period_s=1.0, spin_up_tau_s=0.0)
+        if ideal:
+            for i, axis in enumerate("xyz"):
+                table["sensor"][axis]["scale_error"] = 0.0
+                table["disc"][axis].update(radius_m=0.005, encoder_offset_rad=table["rig"]["encoder_offset_rad"][i])
+        scene_path = write_scene(tmp / f"{name}.toml", table)
+        paths[name] = tmp / f"{name}.h5"
+        p = rig("sim", scene_path, "-o", paths[name], "--quiet")
+        assert p.returncode == 0, p.stderr
+    return paths
+
+
+def _estimates(path) -> dict:
+    with h5py.File(path, "r") as f:
+        return {"attrs": dict(f.attrs), **{k: f[f"estimates/demod/{k}"][:] for k in ("t", "accel", "omega")}}
+
+
+def test_reprocess_with_the_calibration_matches_the_ideal_rig(calibrated, flight_log, tmp_path):
+    outs = {}
+    for name, src, extra in (("raw", "run", []), ("cal", "run", ["--cal", calibrated[1]]), ("ideal", "ideal", [])):
+        outs[name] = tmp_path / f"{name}.est.h5"
+        p = rig("reprocess", flight_log[src], "--method", "demod", "-o", outs[name], "--quiet", *extra)
+        assert p.returncode == 0, p.stderr
+    raw, cal, ideal = (_estimates(outs[k]) for k in ("raw", "cal", "ideal"))
+    stored = json.loads(cal["attrs"]["calibration"])
+    assert stored["serial_number"] == "CAL-0001" and stored["format_version"] == 1
+    assert stored["disc"] == to_toml_dict(read_calibration(calibrated[1]))["disc"]
+    assert "calibration" not in raw["attrs"]
+    for q in ("accel", "omega"):
+        assert np.array_equal(raw["t"], ideal["t"]) and np.array_equal(cal["t"], ideal["t"])
+        ok = np.isfinite(ideal[q]).all(axis=1) & np.isfinite(raw[q]).all(axis=1) & np.isfinite(cal[q]).all(axis=1)
+        assert ok.sum() > 100
+        err_raw = np.sqrt(np.mean(np.sum((raw[q][ok] - ideal[q][ok]) ** 2, axis=1)))
+        err_cal = np.sqrt(np.mean(np.sum((cal[q][ok] - ideal[q][ok]) ** 2, axis=1)))
+        assert err_raw > 10.0 * err_cal, (q, err_raw, err_cal)
+
+
+def test_reprocess_refuses_a_calibration_of_another_rig(calibrated, flight_log, tmp_path):
+    cal = read_calibration(calibrated[1])
+    other = tmp_path / "other.toml"
+    write_calibration(other, dataclasses.replace(cal, serial_number="OTHER-9"))
+    out = tmp_path / "x.est.h5"
+    one_line_error(rig("reprocess", flight_log["run"], "--cal", other, "-o", out),
+                   str(other), "calibration is for rig 'OTHER-9', this rig is 'CAL-0001'")
+    assert not out.exists()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("format = 1\n")
+    one_line_error(rig("reprocess", flight_log["run"], "--cal", bad, "-o", out), str(bad), "format")
