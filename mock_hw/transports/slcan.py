@@ -78,14 +78,14 @@ class SlcanLink(Link):
         self._pump()
 
     def _pump(self) -> None:
-        """Move frames to the serial side, as ASCII lines, while it has little queued."""
-        lines = []
-        queued = self._raw.queued_bytes()
-        while self._frames and queued < RAW_QUEUE_BYTES:
-            line = frame_to_ascii(self._frames.popleft())
-            lines.append(line)
-            queued += len(line)
-        if lines:
+        """Move frames to the serial side, as ASCII lines, until it has some queued that the pty
+        does not take now (then the link waits for room) or no frames are left."""
+        while self._frames and self._raw.queued_bytes() < RAW_QUEUE_BYTES:
+            lines, size = [], self._raw.queued_bytes()
+            while self._frames and size < RAW_QUEUE_BYTES:
+                line = frame_to_ascii(self._frames.popleft())
+                lines.append(line)
+                size += len(line)
             self._raw.send(lines)
 
     def receive(self) -> list:
