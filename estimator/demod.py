@@ -32,8 +32,9 @@ class DemodParams(ValidityParams, RateParams):
     window_turns: int = param(4, "window length in whole turns of each disc", ge=1, le=10000)
     rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
     harmonics_2w: bool = param(False, "also fit cos 2 theta, sin 2 theta (cross-axis rate terms)")
-    trend: bool = param(True, "also fit tau cos theta, tau sin theta: acceleration changing linearly "
-                              "across the window (keeps dA/dt out of the DC level and so the rate)")
+    trend: bool = param(True, "also fit tau cos theta, tau sin theta, tau: acceleration and DC level "
+                              "changing linearly across the window (keeps dA/dt out of the DC level and "
+                              "so the rate, and a changing DC level out of A)")
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
 

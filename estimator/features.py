@@ -155,7 +155,10 @@ def turn_windows(h: History, e: np.ndarray, turns: int, max_window_s: float, min
         s = np.where(found, np.searchsorted(psi, target, side="right"), e)
         s = np.minimum(s, e)
         s_all[:, d] = s
-        f = np.where(found, 0, np.where(young, Invalid.TOO_FEW_SAMPLES, Invalid.DISC_STOPPED)).astype(np.uint32)
+        # a young stream that has not yet turned at the minimum rate on average is a stopped disc
+        slow = psi[e] - psi[0] < min_rate_rad_s * (te - t[0])
+        f = np.where(found, 0, np.where(young & ~slow, Invalid.TOO_FEW_SAMPLES, Invalid.DISC_STOPPED)).astype(
+            np.uint32)
         short = found & (e - s < 2)
         f[short] |= bit(Invalid.TOO_FEW_SAMPLES)
         ok = found & ~short

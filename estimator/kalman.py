@@ -230,7 +230,7 @@ class KalmanEstimator(Estimator):
         reason[~axis_seen.all(axis=1) & (flags == 0)] |= bit(Invalid.TOO_FEW_SAMPLES)
         accel[~(conv & axis_seen) | in_gap[:, None]] = np.nan
         dc = x[:, 3:] - self.radius * w * w
-        dc_ok = gate & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
+        dc_ok = gate & used & (var[:, 3:] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
         dc[~dc_ok] = np.nan
         omega, rate_reason = self._rate.process(t_end, dc, w, dc_ok, var[:, 3:])
         return Estimates(t_end, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)

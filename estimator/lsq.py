@@ -4,9 +4,10 @@ sample and no cancellation however long the run.
 Basis at the measured angle theta, with tau = time from the window's middle:
     cos theta, sin theta, 1                     always
     cos 2 theta, sin 2 theta                    `harmonics_2w` (cross-axis rate terms)
-    tau cos theta, tau sin theta                `trend` (acceleration changing linearly across the
-                                                window: without it d(A)/dt leaks into the DC level
-                                                as much as |dA/dt| / w)
+    tau cos theta, tau sin theta, tau           `trend`: acceleration and DC level changing
+                                                linearly across the window (without it dA/dt leaks
+                                                into the DC level as much as |dA/dt| / w, and a
+                                                changing DC level - spin-up, drift - into A)
 The normal equations need sums over the window of tau^k times products of these (expanded into
 cos n theta, sin n theta) and of y times each basis function. The running sums restart every
 `block` samples (counted from the start of the stream), with time measured from the block's first
@@ -83,7 +84,7 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
     if harmonics_2w:
         basis += [(0, (0, 2)), (0, (1, 2))]
     if trend:
-        basis += [(1, (0, 1)), (1, (1, 1))]
+        basis += [(1, (0, 1)), (1, (1, 1)), (1, (0, 0))]
     p = len(basis)
     terms: dict = {}
 

@@ -48,7 +48,7 @@ def _emit(res, res_flag, res_n, d, vals, flag):
 
 
 @numba.njit(cache=True)
-def _close_turn(turn, d, flag, min_rate, tol, res, res_flag, res_n):
+def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
     """Emit the turn being built (complete when 4 visits, else flagged) and clear it."""
     nv = int(turn[d, 0])
     if nv == 0:
@@ -74,7 +74,7 @@ def _close_turn(turn, d, flag, min_rate, tol, res, res_flag, res_n):
             flag |= _SAT
         if not (abs(w) >= min_rate):
             flag |= _STOP
-        elif abs(wa - wb) > tol * abs(w):
+        elif abs(wa - wb) > tol * abs(w) or abs(wa * wa - wb * wb) > dc_tol:
             flag |= _SPEED
         if flag == 0:
             h1 = 0.5 * (y[0] + y[2])
@@ -91,7 +91,7 @@ def _close_turn(turn, d, flag, min_rate, tol, res, res_flag, res_n):
 
 
 @numba.njit(cache=True)
-def _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n):
+def _visit_done(visit, turn, d, min_rate, tol, dc_tol, res, res_flag, res_n):
     """The disc left the sector of `visit`: add its nearest sample to the turn being built."""
     sector = int(visit[d, 0])
     nv = int(turn[d, 0])
@@ -100,13 +100,13 @@ def _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n):
         if step == 1 or step == 3:
             turn[d, 1] = 1.0 if step == 1 else -1.0
         else:
-            _close_turn(turn, d, _ORDER, min_rate, tol, res, res_flag, res_n)
+            _close_turn(turn, d, _ORDER, min_rate, tol, dc_tol, res, res_flag, res_n)
             nv = 0
     elif nv > 1:
         prev = int(turn[d, 2 + 5 * (nv - 1)])
         if sector != ((prev + int(turn[d, 1])) & 3):
             back = sector == ((prev - int(turn[d, 1])) & 3)
-            _close_turn(turn, d, _REV if back else _ORDER, min_rate, tol, res, res_flag, res_n)
+            _close_turn(turn, d, _REV if back else _ORDER, min_rate, tol, dc_tol, res, res_flag, res_n)
             nv = 0
     if nv == 0 and sector != 0:
         return
@@ -118,11 +118,11 @@ def _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n):
     turn[d, base + 4] = visit[d, 5]
     turn[d, 0] = nv + 1
     if nv + 1 == 4:
-        _close_turn(turn, d, np.uint32(0), min_rate, tol, res, res_flag, res_n)
+        _close_turn(turn, d, np.uint32(0), min_rate, tol, dc_tol, res, res_flag, res_n)
 
 
 @numba.njit(cache=True)
-def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, visit, turn,
+def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol, visit, turn,
           res, res_flag, res_n):
     """Run the per-disc quarter-angle state machine over new rows; completed turns go to res."""
     for i in range(t.shape[0]):
@@ -135,11 +135,11 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, visit,
             dist = abs(dist - 2.0 * math.pi * np.floor(dist / (2.0 * math.pi) + 0.5))
             if gap:
                 if turn[d, 0] > 0:
-                    _close_turn(turn, d, _GAP, min_rate, tol, res, res_flag, res_n)
+                    _close_turn(turn, d, _GAP, min_rate, tol, dc_tol[d], res, res_flag, res_n)
                 visit[d, 0] = -1.0
             if q != int(visit[d, 0]):
                 if visit[d, 0] >= 0:
-                    _visit_done(visit, turn, d, min_rate, tol, res, res_flag, res_n)
+                    _visit_done(visit, turn, d, min_rate, tol, dc_tol[d], res, res_flag, res_n)
                 visit[d, 0] = q
                 visit[d, 1] = np.inf
             if dist < visit[d, 1]:
@@ -152,7 +152,9 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, visit,
 
 @dataclass(frozen=True)
 class QuarterTurnParams(ValidityParams, RateParams):
-    pass
+    max_dc_change_m_s2: float = param(
+        0.05, "a turn whose centripetal term r w^2 changes by more than this between its two halves is "
+              "not at speed (the change leaks into the half-differences)", gt=0)
 
 
 class QuarterTurnEstimator(Estimator):
@@ -169,6 +171,7 @@ class QuarterTurnEstimator(Estimator):
         self._gap_prev = np.zeros(1, np.int64)
         self._queues: list[list] = [[], [], []]
         self.max_turn_s = 2.0 * math.pi / params.min_rate_rad_s
+        self._dc_tol = params.max_dc_change_m_s2 / np.asarray(rig.radius_m, np.float64)  # limit on |wa^2 - wb^2|
         self._rate = RateFromDC(params, rig.radius_m, 1.5 * rig.max_rate_rad_s / (2.0 * math.pi) + 1.0)
 
     def update(self, batch: SampleBatch) -> Estimates:
@@ -182,7 +185,8 @@ class QuarterTurnEstimator(Estimator):
         res_n = np.zeros(3, np.int64)
         p = self.params
         _pick(h.t[first:], h.angle[first:], h.accel[first:], h.phi[:, first:], h.gapc[first:], self._gap_prev,
-              p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._visit, self._turn,
+              p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._dc_tol, self._visit,
+              self._turn,
               res, res_flag, res_n)
         self._queue(res, res_flag, res_n)
         out = self._merge(float(h.t[-1]))
@@ -197,7 +201,8 @@ class QuarterTurnEstimator(Estimator):
         p = self.params
         for d in range(3):
             if self._visit[d, 0] >= 0:
-                _visit_done(self._visit, self._turn, d, p.min_rate_rad_s, p.rate_tolerance, res, res_flag, res_n)
+                _visit_done(self._visit, self._turn, d, p.min_rate_rad_s, p.rate_tolerance, self._dc_tol[d], res,
+                            res_flag, res_n)
                 self._visit[d, 0] = -1.0
         self._queue(res, res_flag, res_n)
         return self._merge(math.inf)

@@ -64,3 +64,18 @@ def steady_since(block, t_s, hold_s: float, ahead_s: float) -> np.ndarray:
     changes = tt[1:][np.any(np.diff(om, axis=0) != 0.0, axis=1)]
     return np.searchsorted(changes, t_s - hold_s, side="right") == np.searchsorted(changes, t_s + ahead_s,
                                                                                    side="right")
+
+
+def simulate_modified(name: str, duration_s: float, rig: dict | None = None, sensors: dict | None = None,
+                      discs: dict | None = None):
+    """(rig_info, SimBlock) of a shipped scene with some [rig] keys and every sensor's and disc's keys
+    replaced."""
+    scene = load_scene(SCENES / f"{name}.toml").with_overrides(duration_s=duration_s)
+    if discs:
+        scene = dataclasses.replace(scene, discs=tuple(dataclasses.replace(d, **discs) for d in scene.discs))
+    if rig:
+        scene = dataclasses.replace(scene, rig=dataclasses.replace(scene.rig, **rig))
+    if sensors:
+        scene = dataclasses.replace(scene, sensors=tuple(dataclasses.replace(s, **sensors) for s in scene.sensors))
+    sim = Simulator(scene)
+    return sim.rig_info(), sim.next_until(scene.duration_s)

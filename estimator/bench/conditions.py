@@ -126,7 +126,7 @@ def conditions(quick: bool = False) -> list[Condition]:
                   pick((1e-4, 1e-3, 1e-2, 0.1, 0.3, 1.0, 3.0, 10.0)), baseline=0.0,
                   overrides=lambda v: _sensors(drift_m_s3=v)),
         Condition("noise", "accelerometer white-noise variance", "(m/s^2)^2",
-                  pick((1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1, 1.0)),
+                  pick((1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1, 1.0, 3.0, 10.0)),
                   overrides=lambda v: _sensors(noise_var_m2_s4=v), normalised=True),
         Condition("saturation", "centripetal r w^2 against the accelerometer's full scale (8 g)", "r w^2 / FS",
                   pick((0.2, 0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.1)),

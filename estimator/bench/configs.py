@@ -25,7 +25,8 @@ class Config:
         parts = []
         for key, value in self.params:
             if key in _LABELS:
-                parts.append(f"{_LABELS[key]}={'on' if value is True else f'{value:g}'}")
+                text = {True: "on", False: "off"}.get(value) if isinstance(value, bool) else f"{value:g}"
+                parts.append(f"{_LABELS[key]}={text}")
         return " ".join([self.method] + parts)
 
     @property
@@ -42,7 +43,7 @@ def config(method: str, **params) -> Config:
 
 
 _LABELS = {"window_turns": "K", "rate_hz": "out", "accel_process_noise": "qa", "bias_process_noise": "qb",
-           "harmonics_2w": "2w"}
+           "harmonics_2w": "2w", "trend": "trend"}
 
 
 def bench_configs(quick: bool = False) -> list[Config]:
@@ -54,6 +55,7 @@ def bench_configs(quick: bool = False) -> list[Config]:
     out = [config("quarter-turn")]
     out += [config("demod", window_turns=k, rate_hz=r) for k in windows for r in demod_rates]
     out += [config("demod", window_turns=4, rate_hz=100.0, harmonics_2w=True)]
+    out += [config("demod", window_turns=k, rate_hz=100.0, trend=False) for k in ((1,) if quick else (1, 4))]
     out += [kalman(qa, qb) for qa in qas for qb in qbs]
     if not quick:
         out += [kalman(0.05, 0.01, rate_hz=400.0)]

@@ -15,7 +15,7 @@ from .conditions import Condition, conditions
 from .configs import Config, config
 from .metrics import crb_m2_s4, rms, scored
 from .runner import run_config, warm_up
-from .scenes import SimRun
+from .scenes import SimRun, step_run
 
 SWEEP_METHODS: dict[str, tuple[Config, object]] = {
     "quarter-turn": (config("quarter-turn"), "quarter-turn"),
@@ -26,8 +26,6 @@ SWEEP_METHODS: dict[str, tuple[Config, object]] = {
 """Method -> (configuration, sampling it runs on): each method's defaults on its own sampling
 (quarter-turn on quarter-turn triggered samples, the others at 4000/s; strapdown averaged to
 100 estimates/s like the windowed methods)."""
-KALMAN_GROUP_DELAY_S = 0.0797
-"""Group delay of the default kalman tuning at 4000/s (from `rig bench`): its CRB span."""
 FAIL_FACTOR = 2.0
 AVAILABLE = 0.5
 """A method is counted as flagging a point when fewer than this fraction of its estimates are valid."""
@@ -76,7 +74,20 @@ def reason_fractions(est) -> dict:
     return {f.name: float(np.sum((est.reason & int(f)) != 0) / n) for f in Invalid if np.any(est.reason & int(f))}
 
 
-def evaluate(cond: Condition, value, method: str, run: SimRun) -> Point:
+def group_delays() -> dict[str, float]:
+    """Each sweep configuration's group delay on the step scene of its sampling (kalman's CRB span)."""
+    from .benchmark import latency
+
+    steps = {}
+    out = {}
+    for method, (cfg, sampling) in SWEEP_METHODS.items():
+        if sampling not in steps:
+            steps[sampling] = step_run(sampling)
+        out[method] = latency(cfg, steps[sampling])[0]
+    return out
+
+
+def evaluate(cond: Condition, value, method: str, run: SimRun, delay_s: float) -> Point:
     cfg, _ = SWEEP_METHODS[method]
     p = Point(cond.name, float(value), method, cfg.label)
     try:
@@ -91,18 +102,20 @@ def evaluate(cond: Condition, value, method: str, run: SimRun) -> Point:
     p.violations = contract_violations(est)
     p.score = p.rms_error_m_s2
     if cond.normalised:
-        crb = crb_m2_s4(cfg, run, KALMAN_GROUP_DELAY_S)
+        crb = crb_m2_s4(cfg, run, delay_s)
         p.score = p.rms_error_m_s2 / math.sqrt(crb) if crb > 0 else math.nan
     return p
 
 
 def run_sweeps(quick: bool = False, *, duration_s: float | None = None, methods=None, only=None,
-               progress: bool = True) -> list[Point]:
-    """Every condition, every value, every method; scenes of duration_s (default 4 s quick, 12 s)."""
+               progress: bool = True) -> tuple[list[Point], dict[str, float]]:
+    """Every condition, every value, every method; scenes of duration_s (default 4 s quick, 12 s).
+    Returns the points and each method's group delay."""
     duration_s = duration_s or (4.0 if quick else 12.0)
     methods = list(methods or SWEEP_METHODS)
     conds = [c for c in conditions(quick) if only is None or c.name in only]
     total = sum(len(c.points) for c in conds) * len(methods)
+    delays = group_delays()
     points = []
     warmed = set()
     with tqdm(total=total, unit="point", desc="stability", disable=None if progress else True) as bar:
@@ -117,9 +130,9 @@ def run_sweeps(quick: bool = False, *, duration_s: float | None = None, methods=
                         warm_up(SWEEP_METHODS[method][0], runs[sampling])
                         warmed.add(method)
                     bar.set_postfix_str(f"{cond.name}={value:g} {method}")
-                    points.append(evaluate(cond, value, method, runs[sampling]))
+                    points.append(evaluate(cond, value, method, runs[sampling], delays[method]))
                     bar.update()
-    return points
+    return points, delays
 
 
 @dataclass(frozen=True)

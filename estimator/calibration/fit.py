@@ -87,6 +87,7 @@ def fit_calibration(sweeps: list[Sweep], rig: RigInfo, gravity_m_s2: float = STA
                          "reduced_chi2_gravity": stage1[d].reduced_chi2_harm,
                          "in_plane_gravity_m_s2": grav.in_plane_m_s2(d).tolist(),
                          "bias_per_pose_m_s2": [stage1[d].bias(p)[0] for p in range(len(sweeps))],
+                         "bias_reference_t_s": list(stage1[d].t_ref_s),
                          "drift_m_s3": [stage1[d].drift(p)[0] for p in range(len(sweeps))]}
                for d in range(3)}
     details["gravity_fit_chi2"] = grav.chi2

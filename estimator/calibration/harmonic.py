@@ -42,6 +42,8 @@ class DiscFit:
     chi2_harm: float
     dof_harm: int
     max_abs_reading_m_s2: float
+    t_ref_s: tuple[float, ...]
+    """Per pose: the instant b_p refers to (the middle of the pose's dwells)."""
 
     @property
     def reduced_chi2_dc(self) -> float:
@@ -159,7 +161,7 @@ def fit_disc(sweeps: list[SampleBatch], dwells: list[list[Dwell]], disc: int) ->
     params = beta * unscale
     cov = cov * np.outer(unscale, unscale)
     return DiscFit(disc, poses, params, cov, n, n_win, math.sqrt(sigma2), chi2_dc, dof_dc, chi2_harm, dof_harm,
-                   max_abs)
+                   max_abs, tuple(float(mid) for mid, _ in spans))
 
 
 def _window_chi2(e: np.ndarray, phi: np.ndarray) -> tuple[float, float]:

@@ -1,0 +1,87 @@
+"""Accuracy claims against the simulator's truth: the paper's Table 1, the Cramer-Rao bound,
+demod against quarter-turn on the same raw data, a large bias with drift over 600 s."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator_support import fixed_batch, run, simulate, truth_at
+
+SIGMA2 = 0.01  # the scenes' white-noise variance per sample (Table 1)
+
+
+def _errors(est, block):
+    accel, _ = truth_at(block, est.t_s)
+    return (est.accel_m_s2 - accel)[est.valid]
+
+
+def test_table1_quarter_turn_reaches_sigma2_over_4_and_strapdown_carries_the_bias():
+    rig, block = simulate("paper-table1")
+    est = run("quarter-turn", rig, block.samples)
+    assert len(est) > 900 and est.valid.all()
+    err = _errors(est, block)
+    var = err.var(axis=0)
+    assert np.all(np.abs(var / (SIGMA2 / 4) - 1) < 0.15), var
+    assert np.all(np.abs(err.mean(axis=0)) < 0.01), err.mean(axis=0)
+    strap = run("strapdown", rig, fixed_batch(block))
+    assert np.all(np.abs(_errors(strap, block)).mean(axis=0) >= 0.2)
+
+
+@pytest.fixture(scope="module")
+def white():
+    return simulate("white-noise-4k", duration_s=240.0)
+
+
+def _window_samples(rig, turns):
+    rate = float(rig.extra["disc_rates_rad_s"][0])
+    return turns * 2 * math.pi / rate * rig.odr_hz
+
+
+@pytest.mark.parametrize("turns, trend, slack", [(1, False, 0.10), (4, False, 0.10), (4, True, 0.15)])
+def test_demod_reaches_the_cramer_rao_bound(white, turns, trend, slack):
+    """The fit of cos, sin, 1 reaches sigma^2 / N; the default fit with the three trend terms (tau
+    cos, tau sin, tau) pays a few percent for them at four turns."""
+    rig, block = white
+    n = _window_samples(rig, turns)
+    period_s = turns * 2 * math.pi / 100.0
+    # one output per window so the errors are independent: ~3800 windows of one turn, 950 of four
+    est = run("demod", rig, block.samples, window_turns=turns, trend=trend, rate_hz=1.0 / period_s)
+    err = _errors(est, block)
+    assert len(err) > 0.98 * 240.0 / period_s
+    bound = SIGMA2 / n  # two discs of variance 2 sigma^2 / N per component, averaged
+    ratio = err.var(axis=0) / bound
+    assert np.all(np.abs(ratio - 1) < slack), ratio
+    assert np.all(np.abs(err.mean(axis=0)) < 4 * math.sqrt(bound / len(err)))
+
+
+def test_demod_beats_quarter_turn_tenfold_on_the_same_raw_data_at_equal_latency(white):
+    rig, block = white
+    qt = _errors(run("quarter-turn", rig, block.samples), block)  # one turn per estimate
+    dm = _errors(run("demod", rig, block.samples, window_turns=1, rate_hz=100.0 / (2 * math.pi)), block)
+    ratio = qt.var(axis=0) / dm.var(axis=0)
+    assert np.all(ratio >= 10.0), ratio
+
+
+@pytest.fixture(scope="module")
+def drift():
+    return simulate("bias-drift-600s")
+
+
+@pytest.mark.parametrize("method", ["demod", "kalman"])
+def test_bias_and_drift_do_not_reach_the_rotating_estimates(drift, method):
+    rig, block = drift
+    est = run(method, rig, block.samples)
+    err = _errors(est, block)
+    assert est.valid.mean() > 0.99 and len(err) > 50000
+    assert np.all(np.abs(err.mean(axis=0)) < 1e-3), err.mean(axis=0)
+
+
+def test_the_strapdown_twins_drift_away_meanwhile(drift):
+    rig, block = drift
+    strap = run("strapdown", rig, fixed_batch(block), rate_hz=1.0)
+    err = _errors(strap, block)
+    # bias 0.5 + drift 0.005 t: 0.5 at the start, 3.5 at the end
+    np.testing.assert_allclose(err[0], 0.5, atol=0.03)
+    np.testing.assert_allclose(err[-1], 3.5, atol=0.03)

@@ -1,0 +1,97 @@
+"""Invalid inputs give NaN with the reason flagged, never a confident wrong number."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimator import Invalid
+from estimator_support import run, simulate, simulate_modified, truth_at
+from rigcore.batch import SampleBatch
+
+METHODS = ["quarter-turn", "demod", "kalman"]
+TOLERANCE = {"demod": 0.01, "kalman": 0.03, "quarter-turn": 0.15}
+"""Largest error at noise 1e-4 (m/s^2)^2; quarter-turn on 4 kHz data picks samples up to half a
+sample step (0.0125 rad) off the quarter angles, so gravity leaks in up to 9.8 * 0.0125."""
+
+
+def _accel_errors(est, block):
+    accel, _ = truth_at(block, est.t_s)
+    return est.accel_m_s2 - accel
+
+
+@pytest.fixture(scope="module")
+def gappy():
+    """White noise with 0.5 s of samples lost at t = 3 s (a sequence-number jump)."""
+    rig, block = simulate("white-noise-4k", duration_s=8.0)
+    s = block.samples
+    keep = (s.t_s < 3.0) | (s.t_s >= 3.5)
+    cut = SampleBatch(s.t_s[keep], s.accel_m_s2[keep], s.angle_rad[keep], s.disc_rate_rad_s[keep], s.seq[keep])
+    return rig, block, cut
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_gap_is_flagged_and_nothing_wrong_comes_out(gappy, method):
+    rig, block, cut = gappy
+    est = run(method, rig, cut)
+    gap = (est.reason & Invalid.GAP) != 0
+    assert gap.any()
+    assert np.all((est.t_s[gap] > 2.7) & (est.t_s[gap] < 3.8))
+    err = _accel_errors(est, block)
+    assert np.isnan(est.accel_m_s2[gap & ~est.valid]).all()
+    # every finite estimate is right, including those just after the gap
+    assert np.nanmax(np.abs(err)) < 0.5
+    assert est.valid[est.t_s > 4.0].all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_saturated_readings_are_flagged_and_the_other_disc_carries_the_axis(method):
+    rig, block = simulate_modified("white-noise-4k", 5.0, sensors={"noise_var_m2_s4": 1e-4})
+    s = block.samples
+    clipped = s.accel_m_s2.copy()
+    hit = (s.t_s >= 2.0) & (s.t_s < 3.0)
+    clipped[hit, 2] = -rig.accel_full_scale_m_s2  # the disc-Z sensor pinned at full scale for 1 s
+    est = run(method, rig, SampleBatch(s.t_s, clipped, s.angle_rad, s.disc_rate_rad_s, s.seq))
+    inside = (est.t_s > 2.3) & (est.t_s < 2.7)
+    assert (est.reason[inside] & Invalid.SATURATED).all()
+    assert np.isnan(est.dc_m_s2[inside, 2]).all() and np.isfinite(est.dc_m_s2[inside, :2]).all()
+    sat = (est.reason & Invalid.SATURATED) != 0
+    assert np.all((est.t_s[sat] > 1.7) & (est.t_s[sat] < 3.3))
+    err = _accel_errors(est, block)
+    assert est.valid.mean() > 0.9 and np.nanmax(np.abs(err[est.t_s > 1.0])) < TOLERANCE[method]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_stopped_disc_is_flagged_and_its_axes_come_from_the_other_discs(method):
+    rig, block = simulate_modified("white-noise-4k", 6.0, rig={"disc_rates_rad_s": (0.0, 100.0, 100.0)},
+                                   sensors={"noise_var_m2_s4": 1e-4})
+    est = run(method, rig, block.samples)
+    late = est.t_s > 1.0
+    assert (est.reason[late] & Invalid.DISC_STOPPED).all()
+    err = _accel_errors(est, block)[late]
+    assert est.valid[late].all() and np.abs(err).max() < TOLERANCE[method]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_spin_up_is_not_at_speed(method):
+    rig, block = simulate_modified("white-noise-4k", 6.0, rig={"start_from_rest": True},
+                                   discs={"spin_up_tau_s": 0.5}, sensors={"noise_var_m2_s4": 1e-4})
+    est = run(method, rig, block.samples)
+    early = est.t_s < 0.5
+    assert early.any() and not est.valid[early].any()
+    assert ((est.reason[early] & (Invalid.NOT_AT_SPEED | Invalid.DISC_STOPPED | Invalid.NOT_CONVERGED
+                                  | Invalid.TOO_FEW_SAMPLES)) != 0).all()
+    late = est.t_s > 4.0
+    assert est.valid[late].all()
+    err = _accel_errors(est, block)
+    assert np.nanmax(np.abs(err[est.valid])) < TOLERANCE[method]
+
+
+def test_reversal_transients_are_flagged():
+    rig, block = simulate("rate-steps", duration_s=6.0)
+    est = run("demod", rig, block.samples)
+    rev = (est.reason & Invalid.REVERSING) != 0
+    # every reversal (each 1.25 s) leaves about one window of flagged estimates around it
+    t_rev = np.arange(1.25, 6.0, 1.25)
+    near = np.min(np.abs(est.t_s[:, None] - t_rev[None, :]), axis=1)
+    assert np.all(near[rev] < 0.15) and all(rev[np.abs(est.t_s - tr) < 0.05].all() for tr in t_rev)
+    assert np.isnan(est.accel_m_s2[rev]).all()
