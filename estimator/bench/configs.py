@@ -21,10 +21,12 @@ class Config:
 
     @property
     def label(self) -> str:
-        """Short name for charts: the method and its non-default benchmark parameters."""
+        """Short name for charts: the method and the parameters the benchmark varies."""
         parts = []
-        for key, value in self.params:
-            if key in _LABELS:
+        params = self.param_dict
+        for key in _LABELS:
+            if key in params:
+                value = params[key]
                 text = {True: "on", False: "off"}.get(value) if isinstance(value, bool) else f"{value:g}"
                 parts.append(f"{_LABELS[key]}={text}")
         return " ".join([self.method] + parts)
