@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 import serial
 
-from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream
-from mock_support import REPO, RawSerial, RigMockProcess, reference_rows, scene_table, write_scene
+from daq.layout import LogReader
+from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream, Status
+from mock_hw.model import load_scene
+from mock_support import REPO, RawSerial, RigMockProcess, reference_rows, scene_table, wrapped_counts_error, write_scene
+from rigcore.batch import SampleBatch
 
 
 @pytest.fixture
@@ -118,3 +121,33 @@ def test_pty_disconnect_announces_a_new_pty_on_the_next_line(scene_path, tmp_pat
     c2.close()
     rc, s, err = mock.stop()
     assert rc == 0 and s["injected"]["disconnects"] == 1 and s["clients"] == 2
+
+
+def test_fast_stream_is_row_for_row_what_rig_sim_writes(scene_path, tmp_path):
+    log = tmp_path / "run.h5"
+    sim = subprocess.run([sys.executable, "-m", "daq.cli", "sim", str(scene_path), "-o", str(log), "--quiet"],
+                         cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert sim.returncode == 0, sim.stderr
+    with LogReader(log) as reader:
+        written = SampleBatch.concat(list(reader.iter_batches()))
+        info = reader.rig_info
+    mock = RigMockProcess(scene_path, ["--pty", "--fast", "--duration", str(load_scene(scene_path).duration_s)],
+                          tmp_path / "log.json")
+    c = RawSerial(mock.url)
+    c.send(Hello())
+    c.send(StartStream())
+    got = []
+    while True:  # no SET_SPEED: the discs do what the scene says, as in `rig sim`
+        f = c.next(lambda f: isinstance(f.msg, (Samples, Status)))
+        if isinstance(f.msg, Samples):
+            got.append(f.msg.rows)
+        elif f.msg.reason == "end of scene":
+            break
+    c.close()
+    assert mock.stop()[0] == 0
+    rows = np.concatenate(got)
+    assert len(rows) == len(written) > 0
+    np.testing.assert_array_equal(rows["t_us"], np.rint(written.t_s * 1e6))
+    assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - written.accel_m_s2)) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
+    enc = rows["encoder_counts"] * (2 * np.pi / info.encoder_cpr)
+    assert np.max(wrapped_counts_error(enc, written.angle_rad, info.encoder_cpr)) <= 0.5 + 1e-6
