@@ -188,4 +188,4 @@ def test_calibration_lowers_the_estimators_error_tenfold(scene_name, duration_s,
     assert {c.quantity for c in rows} == ({"accel", "omega"} if scene_name == "rate-steps" else {"accel"})
     for c in rows:
         assert c.vs_ideal_raw > 10.0 * c.vs_ideal_calibrated, c
-        assert c.vs_truth_calibrated < c.vs_truth_raw, c
+        assert abs(c.vs_truth_calibrated - c.vs_truth_ideal) < 0.05 * c.vs_truth_ideal, c  # down to the floor
