@@ -272,15 +272,19 @@ class LogWriter(_ClosesOnExit):
         if self.closed:
             return
         self.closed = True
+        marked = False
         try:
             self.flush()
+            try:  # in place: a SWMR reader (rig inspect --follow) may hold the file open
+                _mark_complete(self._file, final_attrs)
+                marked = True
+            except (OSError, RuntimeError, KeyError):
+                pass  # an HDF5 that allows no new attributes in SWMR mode: reopen below
         finally:
             self._file.close()
-        with h5py.File(self._write_path, "r+", libver="latest") as f:
-            for key, value in (final_attrs or {}).items():
-                f.attrs[key] = _json_attr(value)
-            f.attrs["complete"] = True
-            f.attrs["closed_unix_s"] = time.time()
+        if not marked:
+            with h5py.File(self._write_path, "r+", libver="latest") as f:
+                _mark_complete(f, final_attrs)
         if self._write_path != self.path:
             os.replace(self._write_path, self.path)
 
@@ -299,6 +303,13 @@ class LogWriter(_ClosesOnExit):
         """Abort and delete the output: for errors that make the file worthless (e.g. a bad option)."""
         self.abort()
         self._write_path.unlink(missing_ok=True)
+
+
+def _mark_complete(f: h5py.File, final_attrs: dict[str, Any] | None) -> None:
+    for key, value in (final_attrs or {}).items():
+        f.attrs[key] = _json_attr(value)
+    f.attrs["complete"] = True
+    f.attrs["closed_unix_s"] = time.time()
 
 
 def _os_reason(exc: BaseException) -> str:

@@ -4,6 +4,7 @@ acquisition in a window (or headless, for tests)."""
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
 from collections import deque
@@ -160,9 +161,10 @@ def _estimate_panels(axes, estimates: dict, truth, max_points: int, has_rate: bo
 
 class LivePlot:
     """The channels, disc rates and live estimates of the last `window_s` seconds, redrawn at
-    most every `refresh_interval_s`. `interactive=False` draws on an Agg canvas (no window)."""
+    most every `refresh_interval_s`. `batch` may be called from another thread than the one that
+    draws (`refresh`, `pause`, `close`: the GUI's). `interactive=False` draws on an Agg canvas."""
 
-    def __init__(self, methods: tuple[str, ...] = (), *, window_s: float = 10.0, max_points: int = 2000,
+    def __init__(self, methods: tuple[str, ...] = (), *, window_s: float = 10.0, max_points: int = 1000,
                  refresh_interval_s: float = 0.5, interactive: bool = True) -> None:
         import matplotlib
 
@@ -179,7 +181,9 @@ class LivePlot:
         self._samples: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
         self._est: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self._seen: dict[str, object] = {}
+        self._lock = threading.Lock()
         self._stride: int | None = None
+        self._skip = 0
         self._last_draw = -math.inf
         self.draws = 0
         self.accel_lines = [self.axes[0].plot([], [], color=c, lw=0.8, label=f"disc {a}")[0]
@@ -209,32 +213,43 @@ class LivePlot:
             dt = float(batch.t_s[-1] - batch.t_s[0]) / (n - 1)
             self._stride = max(1, math.ceil(self.window_s / max(dt, 1e-9) / self.max_points)) if dt > 0 else 1
         k = self._stride or 1
-        self._samples.append((batch.t_s[::k].copy(), batch.accel_m_s2[::k].copy(), batch.disc_rate_rad_s[::k].copy()))
+        start, self._skip = self._skip, (self._skip - n) % k  # every k-th row of the whole stream
+        rows = (batch.t_s[start::k].copy(), batch.accel_m_s2[start::k].copy(),
+                batch.disc_rate_rad_s[start::k].copy())
+        if not len(rows[0]):
+            return
         e = estimates.get(self._method) if self._method else None
-        if e is not None and e is not self._seen.get(self._method):
-            self._seen[self._method] = e
-            self._est.append((e.t_s.copy(), e.accel_m_s2.copy()))
         t_end = float(batch.t_s[-1])
-        while self._samples and self._samples[0][0][-1] < t_end - self.window_s:
-            self._samples.popleft()
-        while self._est and len(self._est[0][0]) and self._est[0][0][-1] < t_end - self.window_s:
-            self._est.popleft()
+        with self._lock:
+            self._samples.append(rows)
+            if e is not None and e is not self._seen.get(self._method):
+                self._seen[self._method] = e
+                self._est.append((e.t_s.copy(), e.accel_m_s2.copy()))
+            while self._samples and self._samples[0][0][-1] < t_end - self.window_s:
+                self._samples.popleft()
+            while self._est and len(self._est[0][0]) and self._est[0][0][-1] < t_end - self.window_s:
+                self._est.popleft()
 
     def refresh(self, force: bool = False) -> bool:
         """Redraw if due (or `force`); True if it drew."""
         now = time.monotonic()
-        if not self._samples or (not force and now - self._last_draw < self.refresh_interval_s):
+        with self._lock:
+            samples, est = list(self._samples), list(self._est)
+        if not samples or (not force and now - self._last_draw < self.refresh_interval_s):
             return False
         self._last_draw = now
-        t = np.concatenate([s[0] for s in self._samples])
-        accel = np.concatenate([s[1] for s in self._samples])
-        rate = np.concatenate([s[2] for s in self._samples])
+        t = np.concatenate([s[0] for s in samples])
+        keep = t >= t[-1] - self.window_s
+        t = t[keep]
+        accel = np.concatenate([s[1] for s in samples])[keep]
+        rate = np.concatenate([s[2] for s in samples])[keep]
         for i in range(3):
             self.accel_lines[i].set_data(t, accel[:, i])
             self.rate_lines[i].set_data(t, rate[:, i])
-        if self.estimate_lines and self._est:
-            te = np.concatenate([e[0] for e in self._est])
-            ae = np.concatenate([e[1] for e in self._est])
+        if self.estimate_lines and est:
+            te = np.concatenate([e[0] for e in est])
+            ae = np.concatenate([e[1] for e in est])
+            ae, te = ae[te >= t[-1] - self.window_s], te[te >= t[-1] - self.window_s]
             for i in range(3):
                 self.estimate_lines[i].set_data(te, ae[:, i])
         for ax in self.axes:
@@ -246,5 +261,11 @@ class LivePlot:
         self.draws += 1
         return True
 
+    def pause(self, interval_s: float) -> None:
+        """Let the window handle its events for `interval_s` (a plain wait without a window)."""
+        self.fig.canvas.start_event_loop(interval_s)
+
     def close(self) -> None:
+        """Draw the final state, then close the window."""
+        self.refresh(force=True)
         self._plt.close(self.fig)

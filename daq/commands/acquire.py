@@ -3,12 +3,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 
-from daq.session import Session, StopRequest, load_settings
+from daq.session import Outcome, Session, StopRequest, load_settings
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionError, add_session_arguments
 
 HELP = "record from a rig (serial or CAN) into an HDF5 log, with live status and estimates"
+
+PLOT_POLL_S = 0.05
+"""With --plot, the window handles its events in slices this long between redraws."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,12 +43,38 @@ def run(args: argparse.Namespace) -> int:
     _check_methods(settings.methods, settings.estimator_params)
     display = StatusDisplay(settings.duration_s, StatusDisplay.mode_for(sys.stderr, settings.progress,
                                                                         settings.quiet))
-    observers = ()
-    if settings.plot:
-        from daq.plotting import LivePlot
-
-        observers = (LivePlot(settings.methods, interactive=True),)
     with StopRequest() as stop:
-        outcome = Session(settings, display=display, stop=stop, observers=observers).run()
+        if settings.plot:
+            from daq import plotting
+
+            plot = plotting.LivePlot(settings.methods, interactive=True)
+            outcome = _run_with_plot(Session(settings, display=display, stop=stop, observers=(plot,)), plot)
+        else:
+            outcome = Session(settings, display=display, stop=stop).run()
     print(outcome.summary())
     return outcome.exit_code
+
+
+def _run_with_plot(session: Session, plot) -> Outcome:
+    """The session on a thread of its own, the window on this one: drawing never delays the
+    recording (signals still reach the session: the handlers only set its stop request)."""
+    result: dict = {}
+
+    def work() -> None:
+        try:
+            result["outcome"] = session.run()
+        except BaseException as exc:  # re-raised here, where the command's error handling is
+            result["error"] = exc
+
+    worker = threading.Thread(target=work, name="acquire-session")
+    worker.start()
+    try:
+        while worker.is_alive():
+            plot.refresh()
+            plot.pause(PLOT_POLL_S)
+    finally:
+        worker.join()
+        plot.close()
+    if "error" in result:
+        raise result["error"]
+    return result["outcome"]

@@ -96,11 +96,12 @@ def follow(log: LogReader, idle_timeout_s: float, interval_s: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    with LogReader(args.log) as log:
-        if args.follow:
+    if args.follow:
+        with LogReader(args.log) as log:
             try:
                 follow(log, args.idle_timeout, args.interval)
             except KeyboardInterrupt:
                 print()
+    with LogReader(args.log) as log:  # opened afresh: a SWMR reader keeps the attributes it first saw
         print("\n".join(summary_lines(log)))
     return 0

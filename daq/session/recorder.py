@@ -1,6 +1,7 @@
-"""Everything a session writes into its log, from one thread at a time: rows, events, live
-estimates. A ticker thread flushes every `FLUSH_INTERVAL_S` even while no rows come, so that a
-killed session leaves every row it took from the driver up to that long before the kill."""
+"""Everything a session writes into its log, one writer at a time (a lock): rows, events, live
+estimates (from their own thread). A ticker thread flushes every `FLUSH_INTERVAL_S` even while
+no rows come, so that a killed session leaves every row it took from the driver up to that long
+before the kill."""
 from __future__ import annotations
 
 import threading
@@ -12,6 +13,8 @@ from daq.layout import LogContents, LogWriter
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
+from .live_estimates import LiveEstimators
+
 FLUSH_INTERVAL_S = 0.25
 
 
@@ -22,29 +25,24 @@ class Recorder:
 
     def __init__(self, path: Path, *, rig: RigInfo, attrs: dict[str, Any], methods: tuple[str, ...],
                  estimator_params: dict[str, str], overwrite: bool) -> None:
-        self._methods = methods
-        self._params = estimator_params
-        self._rig = rig
-        self._estimators = self._make_estimators()
         self._lock = threading.Lock()
-        self._writer = LogWriter(path, source="acquire", attrs=attrs, overwrite=overwrite,
-                                 contents=LogContents(estimate_methods=methods), flush_interval_s=float("inf"))
-        self.latest_estimates: dict[str, Any] = {}
-        """Method -> the last Estimates with rows it gave."""
+        self._estimators = (LiveEstimators(methods, rig, estimator_params, self._append_estimates)
+                            if methods else None)
+        try:
+            self._writer = LogWriter(path, source="acquire", attrs=attrs, overwrite=overwrite,
+                                     contents=LogContents(estimate_methods=methods), flush_interval_s=float("inf"))
+        except BaseException:
+            if self._estimators is not None:
+                self._estimators.close()
+            raise
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick, name="log-flush", daemon=True)
         self._ticker.start()
 
-    def _make_estimators(self) -> dict:
-        if not self._methods:
-            return {}
-        from estimator import make_estimator, method_params  # numba start-up only when estimating
-
-        out = {}
-        for m in self._methods:
-            known = {p.name for p in method_params(m)}
-            out[m] = make_estimator(m, self._rig, **{k: v for k, v in self._params.items() if k in known})
-        return out
+    @property
+    def latest_estimates(self) -> dict[str, Any]:
+        """Method -> the last Estimates with rows it gave."""
+        return self._estimators.latest if self._estimators is not None else {}
 
     @property
     def n_samples(self) -> int:
@@ -57,16 +55,15 @@ class Recorder:
                     self._writer.flush()
 
     def append(self, batch: SampleBatch) -> None:
-        """Rows, then what the live estimators make of them."""
+        """Rows; the live estimators get them too."""
         with self._lock:
             self._writer.append(batch)
-            for method, est in self._estimators.items():
-                self._add_estimates(method, est.update(batch))
+        if self._estimators is not None:
+            self._estimators.put(batch)
 
-    def _add_estimates(self, method: str, e) -> None:
-        if len(e):
+    def _append_estimates(self, method: str, e) -> None:
+        with self._lock:
             self._writer.append_estimates(method, e)
-            self.latest_estimates[method] = e
 
     def event(self, kind: str, t_s: float = float("nan"), host_time_s: float | None = None, **detail: Any) -> None:
         with self._lock:
@@ -75,28 +72,32 @@ class Recorder:
     def new_segment(self) -> None:
         """Rows from now on belong to the next segment; the estimators start afresh (the device
         clock may have restarted)."""
+        if self._estimators is not None:
+            self._estimators.new_segment()
         with self._lock:
-            self._finish_estimators()
-            self._estimators = self._make_estimators()
             self._writer.new_segment()
 
-    def _finish_estimators(self) -> None:
-        for method, est in self._estimators.items():
-            self._add_estimates(method, est.finish())
-
-    def _end_ticker(self) -> None:
-        self._stop.set()
-        self._ticker.join()
+    def _end_threads(self) -> None:
+        try:
+            if self._estimators is not None:
+                self._estimators.close()
+        finally:
+            self._stop.set()
+            self._ticker.join()
 
     def close(self) -> None:
-        self._end_ticker()
-        with self._lock:
-            try:
-                self._finish_estimators()
-            finally:
+        """Finish the estimators (their error, if any, is recorded as an event) and close the
+        file complete."""
+        try:
+            self._end_threads()
+            if self._estimators is not None and self._estimators.error is not None:
+                exc = self._estimators.error
+                self.event("error", message=f"live estimators stopped: {type(exc).__name__}: {exc}")
+        finally:
+            with self._lock:
                 self._writer.close()
 
     def discard(self) -> None:
-        self._end_ticker()
+        self._end_threads()
         with self._lock:
             self._writer.discard()

@@ -39,13 +39,10 @@ class SpinUpTimeout(UserError):
 
 
 class Observer(Protocol):
-    """Something that follows a session live (the live plot)."""
+    """Something that follows a session live (the live plot); called on the session's thread
+    with every batch and the latest estimates of each method."""
 
     def batch(self, batch: SampleBatch, estimates: dict) -> None: ...
-
-    def refresh(self) -> None: ...
-
-    def close(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -127,8 +124,6 @@ class Session:
         finally:
             if self._can_log is not None:
                 self._can_log.stop()
-            for o in self.observers:
-                o.close()
 
     def _open(self) -> Rig:
         kwargs = {}
@@ -322,8 +317,6 @@ class Session:
     def _tick(self, force: bool = False) -> None:
         if force or self.display.due():
             self.display.show(self._status())
-        for o in self.observers:
-            o.refresh()
 
     def _status(self) -> Status:
         now = time.monotonic()

@@ -1,0 +1,74 @@
+"""The live estimators of a session on a thread of their own, so that their start-up (numba
+compilation) and their cost never delay recording or the session's control of the rig. Rows go
+in through a queue; estimates go out through a callback."""
+from __future__ import annotations
+
+import queue
+import threading
+from typing import Callable
+
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
+
+_NEW_SEGMENT = object()
+_END = object()
+
+
+class LiveEstimators:
+    """`methods` run over every batch `put` here, in order; `new_segment()` finishes them and
+    starts afresh (the device clock may have restarted); `close()` finishes and waits. Every
+    estimate with rows is handed to `emit(method, estimates)` on the estimators' thread. Each
+    method gets the parameters it knows of `params`."""
+
+    def __init__(self, methods: tuple[str, ...], rig: RigInfo, params: dict[str, str],
+                 emit: Callable[[str, object], None]) -> None:
+        from estimator import make_estimator, method_params  # numba start-up only when estimating
+
+        self._make = lambda: {
+            m: make_estimator(m, rig, **{k: v for k, v in params.items() if k in {p.name for p in method_params(m)}})
+            for m in methods}
+        self._estimators = self._make()  # bad parameters fail here, before anything runs
+        self._emit = emit
+        self._queue: queue.Queue = queue.Queue()
+        self.error: BaseException | None = None
+        self.latest: dict[str, object] = {}
+        """Method -> the last Estimates with rows."""
+        self._thread = threading.Thread(target=self._run, name="live-estimators", daemon=True)
+        self._thread.start()
+
+    def put(self, batch: SampleBatch) -> None:
+        if self.error is None:  # after a failure the rows are only recorded
+            self._queue.put(batch)
+
+    def new_segment(self) -> None:
+        self._queue.put(_NEW_SEGMENT)
+
+    @property
+    def backlog(self) -> int:
+        """Items waiting (a growing backlog: the estimators are slower than the rig)."""
+        return self._queue.qsize()
+
+    def _out(self, method: str, e) -> None:
+        if len(e):
+            self.latest[method] = e
+            self._emit(method, e)
+
+    def _run(self) -> None:
+        try:
+            while True:
+                item = self._queue.get()
+                if item is _END or item is _NEW_SEGMENT:
+                    for m, est in self._estimators.items():
+                        self._out(m, est.finish())
+                    if item is _END:
+                        return
+                    self._estimators = self._make()
+                    continue
+                for m, est in self._estimators.items():
+                    self._out(m, est.update(item))
+        except BaseException as exc:  # reported by close(); the recording goes on without estimates
+            self.error = exc
+
+    def close(self) -> None:
+        self._queue.put(_END)
+        self._thread.join()
