@@ -15,7 +15,12 @@ from rigcore.riginfo import RigInfo
 
 from .live_estimates import LiveEstimators
 
-FLUSH_INTERVAL_S = 0.25
+FLUSH_INTERVAL_S = 0.5
+"""Rows taken from the driver are durable (and visible to SWMR readers) within this (plus one
+flush): well inside the 1 s a killed session may lose."""
+CHUNK_ROWS = 2048
+"""HDF5 chunk length of /samples: a flush rewrites (and recompresses) the partly filled chunk
+of each column, so short chunks keep frequent flushes cheap (and the file compact)."""
 
 
 class Recorder:
@@ -30,7 +35,8 @@ class Recorder:
                             if methods else None)
         try:
             self._writer = LogWriter(path, source="acquire", attrs=attrs, overwrite=overwrite,
-                                     contents=LogContents(estimate_methods=methods), flush_interval_s=float("inf"))
+                                     contents=LogContents(estimate_methods=methods), chunk_rows=CHUNK_ROWS,
+                                     flush_interval_s=float("inf"))
         except BaseException:
             if self._estimators is not None:
                 self._estimators.close()
