@@ -20,7 +20,7 @@ _TOP_KEYS = ("format", "format_version", "serial_number", "created_utc", "softwa
              "disc", "fit")
 _FIT_KEYS = {"gravity_m_s2": "number", "poses": "integer", "attitude_known": "bool", "speeds_rad_s": "numbers",
              "dwells": "integer", "samples": "integer", "reduced_chi2": "number", "body_rate_rad_s": "numbers",
-             "attitudes_deg": "pairs", "warnings": "strings"}
+             "attitudes_deg": "pairs", "attitudes_sigma_deg": "pairs", "warnings": "strings"}
 _SIGMA_KEYS = {k for k in DISC_KEYS if "sigma" in k} | {"residual_rms_m_s2"}
 
 

@@ -41,8 +41,10 @@ def test_two_poses_of_unknown_attitude_give_everything():
     result = fit_calibration([a, b], info)
     assert result.reliable, result.problems
     check_against_truth(result.discs, sc)
-    for (roll, pitch), want in zip(result.summary.attitudes_deg, (DIAGONAL_DEG, (-30.0, 50.0))):
+    for (roll, pitch), sigma, want in zip(result.summary.attitudes_deg, result.summary.attitudes_sigma_deg,
+                                          (DIAGONAL_DEG, (-30.0, 50.0))):
         assert abs(roll - want[0]) < 0.01 and abs(pitch - want[1]) < 0.01
+        assert abs(roll - want[0]) < 3 * sigma[0] and abs(pitch - want[1]) < 3 * sigma[1], sigma
 
 
 def test_uncertainties_match_the_scatter_over_seeds():

@@ -179,7 +179,8 @@ def _report(result: FitResult) -> None:
                   f"{c.residual_rms_m_s2:>9.2g}")
     if result.summary is not None:
         s = result.summary
-        att = "; ".join(f"roll {r:.3f} pitch {p:.3f}" for r, p in s.attitudes_deg)
+        att = "; ".join(f"roll {r:.3f} pitch {p:.3f}" + (f" (+- {sr:.3f}, {sp:.3f})" if sr or sp else "")
+                        for (r, p), (sr, sp) in zip(s.attitudes_deg, s.attitudes_sigma_deg))
         print(f"{s.poses} pose(s) ({'given' if s.attitude_known else 'fitted'}: {att}), {s.dwells} dwells, "
               f"{s.samples} samples, window scatter {s.reduced_chi2:.2f} x noise")
     for w in result.warnings:

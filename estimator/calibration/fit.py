@@ -82,6 +82,8 @@ def fit_calibration(sweeps: list[Sweep], rig: RigInfo, gravity_m_s2: float = STA
         body_rate_rad_s=tuple(f.body_rate_rad_s[0] for f in stage1),
         attitudes_deg=tuple(tuple(math.degrees(v) for v in force_to_attitude(grav.forces_m_s2[p]))
                             for p in range(len(sweeps))),
+        attitudes_sigma_deg=tuple(tuple(math.degrees(v) for v in grav.attitude_sigma_rad[p])
+                                  for p in range(len(sweeps))),
         warnings=tuple(warnings))
     details = {AXES[d]: {"reduced_chi2_dc": stage1[d].reduced_chi2_dc,
                          "reduced_chi2_gravity": stage1[d].reduced_chi2_harm,

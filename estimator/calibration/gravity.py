@@ -58,6 +58,8 @@ class GravityFit:
     dof: int
     unobservable: tuple[str, ...]
     """Names of parameters that the data do not determine."""
+    attitude_sigma_rad: np.ndarray
+    """(P, 2) 1-sigma of each pose's roll and pitch (0 where the attitude was given)."""
 
     def scale(self, disc: int) -> tuple[float, float]:
         return float(self.params[disc]), math.sqrt(self.cov[disc, disc])
@@ -147,4 +149,13 @@ def fit_gravity(meas: np.ndarray, covs: np.ndarray, attitudes: list, gravity_m_s
     if dof > 0 and chi2 / dof > 1.0:  # Birge ratio
         cov = cov * (chi2 / dof)
     unobservable = tuple(dict.fromkeys(n for n, lo in zip(names, loose) if lo))
-    return GravityFit(x, cov, forces(x), chi2, dof, unobservable)
+    att_sigma = np.zeros((poses, 2))
+    for j, p in enumerate(unknown):
+        def attitude(u, j=j, p=p):
+            y = x.copy()
+            y[6 + 2 * j:8 + 2 * j] = u
+            return np.array(force_to_attitude(forces(y)[p]))
+        jac_att = _central_jacobian(attitude, x[6 + 2 * j:8 + 2 * j])
+        block = cov[6 + 2 * j:8 + 2 * j, 6 + 2 * j:8 + 2 * j]
+        att_sigma[p] = np.sqrt(np.diag(jac_att @ block @ jac_att.T)) if np.all(np.isfinite(block)) else np.inf
+    return GravityFit(x, cov, forces(x), chi2, dof, unobservable, att_sigma)

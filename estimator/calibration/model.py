@@ -59,6 +59,8 @@ class FitSummary:
     """Body rate about each disc axis seen by the DC level's odd-in-w term (0 at rest)."""
     attitudes_deg: tuple[tuple[float, float], ...]
     """Roll, pitch (degrees) of each pose: given, or fitted."""
+    attitudes_sigma_deg: tuple[tuple[float, float], ...]
+    """Their 1-sigma (0 for a given attitude)."""
     warnings: tuple[str, ...] = ()
 
 
@@ -89,6 +91,7 @@ class Calibration:
         fit["speeds_rad_s"] = tuple(fit["speeds_rad_s"])
         fit["body_rate_rad_s"] = tuple(fit["body_rate_rad_s"])
         fit["attitudes_deg"] = tuple(tuple(a) for a in fit["attitudes_deg"])
+        fit["attitudes_sigma_deg"] = tuple(tuple(a) for a in fit["attitudes_sigma_deg"])
         fit["warnings"] = tuple(fit.get("warnings", ()))
         return Calibration(
             serial_number=d["serial_number"], created_utc=d["created_utc"],
