@@ -143,12 +143,11 @@ def _estimate_panels(axes, estimates: dict, truth, max_points: int, has_rate: bo
     if truth is not None:
         tt, ta, tw = truth
         k = _bins(len(tt), max_points)
-        for i, a in enumerate(AXES):
-            axes[0].plot(_binned(tt, k, "mean"), _binned(ta[:, i], k, "mean"), color="black", lw=0.8,
-                         alpha=0.6, label="truth" if i == 0 else None)
+        for i, a in enumerate(AXES):  # truth: broad and pale under the estimates, in the axis colour
+            kw = {"color": COLOURS[i], "lw": 4.0, "alpha": 0.25, "label": f"truth {a}"}
+            axes[0].plot(_binned(tt, k, "mean"), _binned(ta[:, i], k, "mean"), **kw)
             if has_rate:
-                axes[1].plot(_binned(tt, k, "mean"), _binned(tw[:, i], k, "mean"), color="black", lw=0.8,
-                             alpha=0.6, label="truth" if i == 0 else None)
+                axes[1].plot(_binned(tt, k, "mean"), _binned(tw[:, i], k, "mean"), **kw)
     for j, (name, e) in enumerate(estimates.items()):
         k = _bins(len(e["t"]), max_points)
         te = _binned(e["t"], k, "mean")
