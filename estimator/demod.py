@@ -1,9 +1,11 @@
 """`demod`: least-squares demodulation of every disc over a sliding window of whole turns.
 
-Each disc's readings in the window are fitted with [cos theta, sin theta, 1] (optionally plus
-[cos 2 theta, sin 2 theta]) at the measured encoder angles; the two discs that see a body axis
-are fused with inverse-variance weights. Output at the grid times k / rate_hz; each estimate
-refers to the middle of its window. The DC term feeds the rate-from-DC model.
+Each disc's readings in the window are fitted with [cos theta, sin theta, 1] (by default plus the
+trend terms tau cos theta, tau sin theta, tau; optionally cos 2 theta, sin 2 theta) at the
+measured encoder angles; the two discs that see a body axis are fused with inverse-variance
+weights. Output at the grid times k / rate_hz; each estimate refers to the middle of its window.
+Windows are whole blocks of rows (a sixteenth of a turn at the rig's top rate), so a window of K
+turns is K turns to within one block. The DC term feeds the rate-from-DC model.
 """
 from __future__ import annotations
 
@@ -15,16 +17,20 @@ import numpy as np
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
-from . import lsq
+from . import blocks, lsq
 from .base import Estimator
 from .common import RateParams, ValidityParams
 from .estimates import Estimates
-from .features import History, end_rows, turn_windows
 from .flags import Invalid, bit
 from .fusion import fuse
 from .grid import OutputGrid, forward_fill
 from .params import param
 from .rate import RateFromDC
+
+SUPERBLOCK = 1024
+"""Blocks per restart of the running sums."""
+REVERSAL_SLACK_COUNTS = 4
+"""Travelled angle beyond the net angle, in encoder counts, that counts as a direction change."""
 
 
 @dataclass(frozen=True)
@@ -32,9 +38,11 @@ class DemodParams(ValidityParams, RateParams):
     window_turns: int = param(4, "window length in whole turns of each disc", ge=1, le=10000)
     rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
     harmonics_2w: bool = param(False, "also fit cos 2 theta, sin 2 theta (cross-axis rate terms)")
-    trend: bool = param(True, "also fit tau cos theta, tau sin theta, tau: acceleration and DC level "
-                              "changing linearly across the window (keeps dA/dt out of the DC level and "
-                              "so the rate, and a changing DC level out of A)")
+    trend: bool | None = param(
+        None, "also fit tau cos theta, tau sin theta, tau: acceleration and DC level changing linearly "
+              "across the window (keeps dA/dt out of the DC level and so the rate, and a changing DC "
+              "level out of A); none: on for windows of 2 turns or more (at 1 turn they cost a factor "
+              "of ~20 in variance)")
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
 
@@ -46,73 +54,102 @@ class DemodEstimator(Estimator):
         self.params = params
         self.rig = rig
         self.max_window_s = params.window_turns * 2.0 * math.pi / params.min_rate_rad_s
-        self._hist = History(self.max_window_s, params.saturation_level_m_s2(rig), params.gap_s(rig))
         self._gap_s = params.gap_s(rig)
-        self._design = lsq.make_design(params.harmonics_2w, params.trend)
-        self._block = lsq.block_rows(rig.odr_hz, rig.max_rate_rad_s)
-        self._acc = np.zeros((3, len(self._design.term_k)))
+        self.trend = params.trend if params.trend is not None else params.window_turns >= 2
+        self._design = lsq.make_design(params.harmonics_2w, self.trend)
+        self._src = lsq.term_sources(self._design, params.harmonics_2w)
+        self._nbase = len(blocks.base_layout(params.harmonics_2w))
+        self.block = blocks.block_rows(rig.odr_hz, rig.max_rate_rad_s)
+        n_t = len(self._design.term_k)
+        self._bh = blocks.BlockHistory(self.max_window_s, self._nbase, n_t)
+        self._rows = 0
+        self._sf = np.zeros(12)
+        self._si = np.zeros(8, np.int64)
+        self._part = np.zeros((3, 18))
+        self._acc = np.zeros((3, n_t))
         self._anchor = np.zeros(1)
+        self._slack = REVERSAL_SLACK_COUNTS * 2.0 * math.pi / rig.encoder_cpr
         self._grid = OutputGrid(params.rate_hz)
         self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
         self._last_half_s = np.nan
 
     def update(self, batch: SampleBatch) -> Estimates:
-        if not len(batch):
-            return Estimates.empty()
-        h = self._hist
-        p = self.params
         n = len(batch)
-        dz = self._design
-        sums = np.empty((n, 3, self._acc.shape[1]))
-        anchors = np.empty(n)
-        lsq.running_sums(np.ascontiguousarray(batch.t_s, np.float64),
-                         np.ascontiguousarray(batch.angle_rad, np.float64),
-                         np.ascontiguousarray(batch.accel_m_s2, np.float64), h.abs0 + len(h), self._block,
-                         self._acc, self._anchor, dz.term_k, dz.term_kind, dz.term_n, dz.term_y, sums, anchors)
-        h.append(batch, sums=sums, anchors=anchors)
-        t_out = self._grid.take(h.t[0] if h.at_stream_start else None, h.t[-1])
-        out = self._estimate(t_out)
-        h.trim()
+        if not n:
+            return Estimates.empty()
+        p = self.params
+        cap = n // self.block + 2
+        out_sum = np.empty((cap, 3, self._nbase))
+        out_t = np.empty((cap, 3))
+        out_n = np.empty(cap, np.int64)
+        out_gap = np.empty((cap, 2), np.int64)
+        out_psi, out_phi = np.empty((cap, 3)), np.empty((cap, 3))
+        out_sat = np.empty((cap, 3), np.int64)
+        nb = blocks.accumulate(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.seq, np.int64),
+                               np.ascontiguousarray(batch.angle_rad, np.float64),
+                               np.ascontiguousarray(batch.accel_m_s2, np.float64), self._rows, self.block,
+                               p.saturation_level_m_s2(self.rig), self._gap_s, p.harmonics_2w, self._sf, self._si,
+                               self._part, out_sum, out_t, out_n, out_gap, out_psi, out_phi, out_sat)
+        if self._rows == 0:
+            self._grid.take(float(batch.t_s[0]), -math.inf)
+        self._rows += n
+        if nb == 0:
+            return Estimates.empty()
+        bh = self._bh
+        terms = np.empty((nb, 3, len(self._design.term_k)))
+        anchors = np.empty(nb)
+        lsq.block_terms(out_sum[:nb], out_n[:nb].astype(np.float64), out_t[:nb, 0], bh.b0 + len(bh), SUPERBLOCK,
+                        self._acc, self._anchor, self._design.term_k, self._src, terms, anchors)
+        bh.append(out_t[:nb], out_n[:nb], out_gap[:nb], out_psi[:nb], out_phi[:nb], out_sat[:nb], terms, anchors)
+        out = self._estimate(self._grid.take(None, float(bh.t[-1, 2])))
+        bh.trim()
         return out
 
     def finish(self) -> Estimates:
         return Estimates.empty()
 
     def _estimate(self, t_out: np.ndarray) -> Estimates:
-        h, p = self._hist, self.params
+        bh, p, dz = self._bh, self.params, self._design
         m = len(t_out)
         if m == 0:
             return Estimates.empty()
-        e = end_rows(h.t, t_out)
-        s, flags, rate = turn_windows(h, e, p.window_turns, self.max_window_s, p.min_rate_rad_s,
-                                      p.rate_tolerance, self.rig.encoder_cpr)
-        in_gap = t_out - h.t[e] > self._gap_s
-        flags[in_gap] |= bit(Invalid.GAP)
+        be = np.searchsorted(bh.t[:, 2], t_out, side="right") - 1
+        early = be < 2
+        be = np.maximum(be, 2)
+        if len(bh) < 3:  # no window fits yet (the first block only starts one)
+            bs, be = np.zeros((m, 3), np.int64), np.zeros(m, np.int64)
+            flags, rate = np.full((m, 3), bit(Invalid.TOO_FEW_SAMPLES), np.uint32), np.full((m, 3), np.nan)
+        else:
+            bs, flags, rate = blocks.turn_windows(bh, be, p.window_turns, self.max_window_s, p.min_rate_rad_s,
+                                                  p.rate_tolerance, self._slack)
+        flags[early] |= bit(Invalid.TOO_FEW_SAMPLES)
+        # an output instant inside lost samples: between block be and a next block that starts after a gap
+        nxt = np.minimum(be + 1, len(bh) - 1)
+        flags[(t_out > bh.t[be, 2]) & (bh.gap[nxt, 1] > 0) & (nxt > be)] |= bit(Invalid.GAP)
         usable = flags == 0
-        dz = self._design
-        sums = np.empty((m, 3, self._acc.shape[1]))
-        lsq.window_sums(h.extra["sums"], h.extra["anchors"], h.t, h.abs0, self._block, s, e, dz.term_k,
-                        dz.term_lower, sums)
+        tc = 0.5 * (bh.t[bs, 1] + bh.t[be, 2][:, None])
+        sums = np.empty((m, 3, len(dz.term_k)))
+        lsq.window_sums(bh.terms, bh.anchor, bh.b0, SUPERBLOCK, bs, be, tc, dz.term_k, dz.term_lower, sums)
+        ncum = np.cumsum(bh.n)
+        count = ncum[be][:, None] - ncum[bs] + bh.n[bs]
         coef = np.empty((m, 3, dz.p))
         var = np.empty((m, 3, dz.p))
         ok = np.empty((m, 3), np.bool_)
-        lsq.fit(sums, e[:, None] - s + 1, dz.gram_coef, dz.gram_idx, dz.rhs_idx, dz.yy_idx,
-                p.noise_var_m2_s4 or 0.0, coef, var, ok)
+        lsq.fit(sums, count, dz.gram_coef, dz.gram_idx, dz.rhs_idx, dz.yy_idx, p.noise_var_m2_s4 or 0.0,
+                coef, var, ok)
         flags[usable & ~ok] |= bit(Invalid.TOO_FEW_SAMPLES)
         usable &= ok
         coef[~usable] = np.nan
         var[~usable] = np.nan
         accel = fuse(coef[:, :, 0], coef[:, :, 1], var[:, :, 0], var[:, :, 1])
-        half = np.where(usable, 0.5 * (h.t[e][:, None] - h.t[s]), 0.0).sum(axis=1)
         n_used = usable.sum(axis=1)
-        half = np.where(n_used > 0, half / np.maximum(n_used, 1), np.nan)
-        mid = h.t[e] - half
-        half = forward_fill(half, self._last_half_s)
+        mid = np.where(usable, tc, 0.0).sum(axis=1) / np.maximum(n_used, 1)
+        half = np.where(usable, bh.t[be, 2][:, None] - tc, 0.0).sum(axis=1) / np.maximum(n_used, 1)
+        half = forward_fill(np.where(n_used > 0, half, np.nan), self._last_half_s)
         self._last_half_s = half[-1]
         t_s = np.where(n_used > 0, mid, np.where(np.isfinite(half), t_out - half, t_out))
         reason = np.bitwise_or.reduce(flags, axis=1).astype(np.uint32)
         dc = coef[:, :, 2]
         omega, rate_reason = self._rate.process(t_s, dc, rate, usable, var[:, :, 2])
-        reason |= rate_reason
         valid = np.isfinite(accel).all(axis=1)
-        return Estimates(t_s, accel, omega, valid, reason, dc)
+        return Estimates(t_s, accel, omega, valid, reason | rate_reason, dc)

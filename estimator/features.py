@@ -1,6 +1,6 @@
-"""Per-sample features every method needs, kept in a short history for windows that reach back:
-signed unwrapped angle `phi`, travelled angle `psi` (never decreasing), running counts of gaps
-and of saturated readings; and the search for windows of K whole turns ending at a sample."""
+"""Per-sample features of the sample-by-sample methods (quarter-turn, kalman): signed unwrapped
+angle `phi`, travelled angle `psi` (never decreasing), running counts of gaps and of saturated
+readings, computed with state carried from batch to batch."""
 from __future__ import annotations
 
 import math
@@ -10,11 +10,9 @@ import numpy as np
 
 from rigcore.batch import SampleBatch
 
-from .flags import Invalid, bit
 
 TWO_PI = 2.0 * math.pi
-REVERSAL_SLACK_COUNTS = 4
-"""Travelled angle beyond the net angle, in encoder counts, that counts as a direction change."""
+PI = math.pi
 
 
 @numba.njit(cache=True)
@@ -36,7 +34,10 @@ def _features(t, seq, angle, accel, sat_level, max_gap_s, state_f, state_i, phi,
             th = angle[i, d]
             if started:
                 dth = th - state_f[1 + d]
-                dth -= TWO_PI * np.floor(dth / TWO_PI + 0.5)
+                if dth > PI:
+                    dth -= TWO_PI
+                elif dth < -PI:
+                    dth += TWO_PI
                 state_f[4 + d] += dth
                 state_f[7 + d] += abs(dth)
             else:
@@ -128,54 +129,3 @@ class History:
 def end_rows(t: np.ndarray, t_out: np.ndarray) -> np.ndarray:
     """Index of the last sample at or before each output time."""
     return np.searchsorted(t, t_out, side="right") - 1
-
-
-def turn_windows(h: History, e: np.ndarray, turns: int, max_window_s: float, min_rate_rad_s: float,
-                 rate_tolerance: float, encoder_cpr: int):
-    """Windows of `turns` whole turns of each disc ending at rows `e` (M,).
-
-    Returns (s (M, 3) first row, flags (M, 3) uint32, rate_rad_s (M, 3) signed mean disc rate over
-    the window from the encoder angles). Rows s..e travel less than `turns` turns and s-1..e at
-    least that; a window is not searched further back than max_window_s.
-    """
-    m = len(e)
-    s_all = np.zeros((m, 3), np.int64)
-    flags = np.zeros((m, 3), np.uint32)
-    rate = np.full((m, 3), np.nan)
-    if m == 0:
-        return s_all, flags, rate
-    t = h.t
-    te = t[e]
-    j = np.searchsorted(t, te - max_window_s, side="left")
-    young = h.at_stream_start & (j == 0) & (te - t[0] < max_window_s)
-    for d in range(3):
-        psi, phi = h.psi[d], h.phi[d]
-        target = psi[e] - TWO_PI * turns
-        found = psi[j] <= target
-        s = np.where(found, np.searchsorted(psi, target, side="right"), e)
-        s = np.minimum(s, e)
-        s_all[:, d] = s
-        # a young stream that has not yet turned at the minimum rate on average is a stopped disc
-        slow = psi[e] - psi[0] < min_rate_rad_s * (te - t[0])
-        f = np.where(found, 0, np.where(young & ~slow, Invalid.TOO_FEW_SAMPLES, Invalid.DISC_STOPPED)).astype(
-            np.uint32)
-        short = found & (e - s < 2)
-        f[short] |= bit(Invalid.TOO_FEW_SAMPLES)
-        ok = found & ~short
-        span = np.where(ok, t[e] - t[s], 1.0)
-        net = phi[e] - phi[s]
-        w = np.where(ok, net / span, np.nan)
-        travelled = psi[e] - psi[s]
-        slack = REVERSAL_SLACK_COUNTS * TWO_PI / encoder_cpr
-        f[ok & (travelled - np.abs(net) > slack)] |= bit(Invalid.REVERSING)
-        f[ok & ~(np.abs(w) >= min_rate_rad_s)] |= bit(Invalid.DISC_STOPPED)
-        mid = np.clip(np.searchsorted(psi, 0.5 * (psi[s] + psi[e]), side="left"), s + 1, np.maximum(e - 1, s + 1))
-        mid = np.minimum(mid, e)
-        w1 = (phi[mid] - phi[s]) / np.where(ok, t[mid] - t[s], 1.0)
-        w2 = (phi[e] - phi[mid]) / np.where(ok & (e > mid), t[e] - t[mid], 1.0)
-        f[ok & (np.abs(w1 - w2) > rate_tolerance * np.abs(w))] |= bit(Invalid.NOT_AT_SPEED)
-        f[ok & (h.gapc[e] - h.gapc[s] > 0)] |= bit(Invalid.GAP)
-        f[ok & (h.satc[d, e] - h.satc[d, np.maximum(s - 1, 0)] > 0)] |= bit(Invalid.SATURATED)
-        flags[:, d] = f
-        rate[:, d] = np.where(f == 0, w, np.nan)
-    return s_all, flags, rate

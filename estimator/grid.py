@@ -24,6 +24,8 @@ class OutputGrid:
             while k / r < t_first:
                 k += 1
             self._next = k
+        if t_last == -math.inf:
+            return np.empty(0)
         k_last = math.floor(t_last * r)
         while (k_last + 1) / r <= t_last:
             k_last += 1

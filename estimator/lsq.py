@@ -1,5 +1,5 @@
-"""Least-squares fit per disc over windows, from block-anchored running sums: O(1) work per
-sample and no cancellation however long the run.
+"""Least-squares fit per disc over windows of whole blocks, from running sums over blocks that
+restart every `superblock` blocks: O(1) work per sample and no cancellation however long the run.
 
 Basis at the measured angle theta, with tau = time from the window's middle:
     cos theta, sin theta, 1                     always
@@ -9,20 +9,19 @@ Basis at the measured angle theta, with tau = time from the window's middle:
                                                 into the DC level as much as |dA/dt| / w, and a
                                                 changing DC level - spin-up, drift - into A)
 The normal equations need sums over the window of tau^k times products of these (expanded into
-cos n theta, sin n theta) and of y times each basis function. The running sums restart every
-`block` samples (counted from the start of the stream), with time measured from the block's first
-sample; a window's sums are differences of running sums within each block it covers, moved to
-the window's middle with the binomial theorem.
+cos n theta, sin n theta) and of y times each basis function. Within a block tau is the block's
+mean time (so the trend terms are steps one block long, a sixteenth of a turn: the fit is exact
+least squares for that basis). The running sums over blocks restart every superblock, with time
+from the superblock's first block; a window's sums are differences of running sums within each
+superblock it covers, moved to the window's middle with the binomial theorem.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import comb
 
 import numba
 import numpy as np
 
-from .trig import sincos
 
 # a trig factor is (kind, n): kind 0 = cos n theta, 1 = sin n theta; (0, 0) is the constant 1
 
@@ -128,46 +127,41 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
                   lower, gcoef, gidx, np.array(rhs, np.int64), yy)
 
 
-@numba.njit(cache=True)
-def running_sums(t, angle, accel, abs0, block, acc, anchor, tk, tkind, tn, ty, out, out_anchor):
-    """out[i, d, :] = sums of the terms over the rows of i's block up to i.
+def term_sources(design: "Design", harmonics_2w: bool) -> np.ndarray:
+    """For each running-sum term, the index of the per-block base sum it weights by tau^k (-1: the
+    row count)."""
+    from .blocks import base_layout
 
-    acc (3, T) and anchor (1,) (time of the current block's first row) carry across calls;
-    out_anchor[i] is the anchor of row i's block.
-    """
+    layout = {key: i for i, key in enumerate(base_layout(harmonics_2w))}
+    out = []
+    for kind, n, y in zip(design.term_kind, design.term_n, design.term_y):
+        out.append(-1 if (y == 0 and n == 0) else layout[(int(kind), int(n), int(y))])
+    return np.array(out, np.int64)
+
+
+@numba.njit(cache=True)
+def block_terms(base, count, t_mean, b_abs0, superblock, acc, anchor, tk, src, out, out_anchor):
+    """Running sums over blocks of tau^k times each block's base sums (tau = the block's mean time
+    from its superblock's anchor); they restart every `superblock` blocks. acc (3, T) and anchor
+    (1,) carry across calls."""
     n_t = tk.shape[0]
-    cn = np.empty(5)
-    sn = np.empty(5)
-    for i in range(t.shape[0]):
-        if (abs0 + i) % block == 0:
-            anchor[0] = t[i]
+    for j in range(base.shape[0]):
+        if (b_abs0 + j) % superblock == 0:
+            anchor[0] = t_mean[j]
             for d in range(3):
                 for k in range(n_t):
                     acc[d, k] = 0.0
-        out_anchor[i] = anchor[0]
-        u = t[i] - anchor[0]
+        out_anchor[j] = anchor[0]
+        u = t_mean[j] - anchor[0]
         for d in range(3):
-            s1, c1 = sincos(angle[i, d])
-            cn[0] = 1.0
-            sn[0] = 0.0
-            cn[1] = c1
-            sn[1] = s1
-            for m in range(2, 5):
-                cn[m] = cn[m - 1] * c1 - sn[m - 1] * s1
-                sn[m] = sn[m - 1] * c1 + cn[m - 1] * s1
-            y = accel[i, d]
             for k in range(n_t):
-                v = cn[tn[k]] if tkind[k] == 0 else sn[tn[k]]
+                v = count[j] if src[k] < 0 else base[j, d, src[k]]
                 if tk[k] == 1:
                     v *= u
                 elif tk[k] == 2:
                     v *= u * u
-                if ty[k] == 1:
-                    v *= y
-                elif ty[k] == 2:
-                    v *= y * y
                 acc[d, k] += v
-                out[i, d, k] = acc[d, k]
+                out[j, d, k] = acc[d, k]
 
 
 @numba.njit(cache=True)
@@ -188,8 +182,9 @@ def _add_part(r, d, lo, hi, from_block_start, shift, tk, lower, part, out_row):
 
 
 @numba.njit(cache=True)
-def window_sums(r, anchors, t, abs0, block, s, e, tk, lower, out):
-    """out[m, d, :] = term sums over rows s[m, d]..e[m] with tau from the window's middle."""
+def window_sums(r, anchors, abs0, block, s, e, tc, tk, lower, out):
+    """out[m, d, :] = term sums over entries s[m, d]..e[m] of running sums r (restarting every
+    `block` entries, entry 0 being number abs0), with tau measured from tc[m, d]."""
     n_t = tk.shape[0]
     part = np.empty(n_t)
     for m in range(e.shape[0]):
@@ -199,12 +194,11 @@ def window_sums(r, anchors, t, abs0, block, s, e, tk, lower, out):
             row = out[m, d]
             for k in range(n_t):
                 row[k] = 0.0
-            tc = 0.5 * (t[si] + t[ei])
             lo = si
             while True:
                 b = (abs0 + lo) // block
                 hi = min(ei, (b + 1) * block - 1 - abs0)
-                _add_part(r, d, lo, hi, (abs0 + lo) % block == 0, anchors[lo] - tc, tk, lower, part, row)
+                _add_part(r, d, lo, hi, (abs0 + lo) % block == 0, anchors[lo] - tc[m, d], tk, lower, part, row)
                 if hi == ei:
                     break
                 lo = hi + 1
@@ -223,7 +217,8 @@ def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
     g = np.zeros((p, p))
     rhs = np.zeros(p)
     low = np.zeros((p, p))
-    unit = np.zeros(p)
+    inv = np.zeros((p, p))
+    z = np.zeros(p)
     for m in range(sums.shape[0]):
         for d in range(3):
             q = sums[m, d]
@@ -236,14 +231,14 @@ def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
                 continue
             for a in range(p):
                 rhs[a] = q[rhs_idx[a]]
-                for b in range(p):
+                for b in range(a, p):
                     acc = 0.0
                     for w in range(width):
                         if gidx[a, b, w] >= 0:
                             acc += gcoef[a, b, w] * q[gidx[a, b, w]]
                     g[a, b] = acc
             good = True
-            for a in range(p):  # Cholesky; a pivot that loses 10 digits means a degenerate basis
+            for a in range(p):  # Cholesky G = L L^T; a pivot that loses 10 digits: degenerate basis
                 acc = g[a, a]
                 for k in range(a):
                     acc -= low[a, k] * low[a, k]
@@ -252,47 +247,38 @@ def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
                     break
                 low[a, a] = np.sqrt(acc)
                 for b in range(a + 1, p):
-                    acc2 = g[b, a]
+                    acc2 = g[a, b]
                     for k in range(a):
                         acc2 -= low[b, k] * low[a, k]
                     low[b, a] = acc2 / low[a, a]
             if not good:
                 continue
-            beta = _chol_solve(low, rhs, p)
+            # inv = L^-1 (lower triangular); G^-1 = inv^T inv
+            for a in range(p):
+                inv[a, a] = 1.0 / low[a, a]
+                for b in range(a):
+                    acc = 0.0
+                    for k in range(b, a):
+                        acc -= low[a, k] * inv[k, b]
+                    inv[a, b] = acc / low[a, a]
+            for a in range(p):
+                acc = 0.0
+                for k in range(a + 1):
+                    acc += inv[a, k] * rhs[k]
+                z[a] = acc
             if noise_var > 0:
                 s2n = noise_var
             else:
                 rss = q[yy_idx]
-                for k in range(p):
-                    rss -= beta[k] * rhs[k]
+                for a in range(p):
+                    rss -= z[a] * z[a]
                 s2n = max(rss, 0.0) / (n - p)
             for k in range(p):
-                coef[m, d, k] = beta[k]
-                for j in range(p):
-                    unit[j] = 0.0
-                unit[k] = 1.0
-                var[m, d, k] = s2n * _chol_solve(low, unit, p)[k]
+                acc = 0.0
+                acc2 = 0.0
+                for a in range(k, p):
+                    acc += inv[a, k] * z[a]
+                    acc2 += inv[a, k] * inv[a, k]
+                coef[m, d, k] = acc
+                var[m, d, k] = s2n * acc2
             ok[m, d] = True
-
-
-@numba.njit(cache=True)
-def _chol_solve(low, b, p):
-    z = np.empty(p)
-    for a in range(p):
-        acc = b[a]
-        for k in range(a):
-            acc -= low[a, k] * z[k]
-        z[a] = acc / low[a, a]
-    x = np.empty(p)
-    for a in range(p - 1, -1, -1):
-        acc = z[a]
-        for k in range(a + 1, p):
-            acc -= low[k, a] * x[k]
-        x[a] = acc / low[a, a]
-    return x
-
-
-def block_rows(odr_hz: float, max_rate_rad_s: float) -> int:
-    """Rows per running-sum block: about one second of data (a power of two, at least 64)."""
-    rows_per_s = odr_hz if odr_hz > 0 else 4.0 * max_rate_rad_s / (2.0 * np.pi)
-    return max(64, 1 << int(np.round(np.log2(max(rows_per_s, 1.0)))))

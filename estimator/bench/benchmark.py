@@ -12,7 +12,7 @@ from tqdm import tqdm
 from .configs import Config, bench_configs
 from .machine import machine_info
 from .metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s, span_s, step_response
-from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up
+from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up, yardstick_rows_per_s
 from .scenes import STEP_AT_S, SimRun, build_scene, simulate, step_run
 
 BENCH_SCENES = ("white-noise-4k", "quadcopter", "paper-table1")
@@ -49,6 +49,7 @@ def latency(cfg: Config, step: SimRun) -> tuple[float, float]:
 
 def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: int, machine: dict) -> dict:
     out = run_config(cfg, run)
+    speed = throughput_samples_per_s(cfg, run, repeats)
     err, valid_fraction = scored(out.estimates, run)
     crb = crb_m2_s4(cfg, run, delay_s)
     total = rms(err)
@@ -60,7 +61,8 @@ def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: i
         "sampling": "quarter-turn" if run.scene.rig.quarter_turn else f"{run.rig.odr_hz:g}/s",
         "duration_s": run.duration_s,
         "n_samples": len(run.samples),
-        "samples_per_s": throughput_samples_per_s(cfg, run, repeats),
+        "samples_per_s": speed,
+        "speed_vs_yardstick": speed / machine["yardstick_rows_per_s"],
         "latency_s": delay_s,
         "settling_s": settle_s,
         "rms_error_m_s2": total,
@@ -78,7 +80,7 @@ def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: i
 def run_bench(quick: bool = False, *, progress: bool = True) -> list[dict]:
     """All records of the benchmark (one per configuration and scene)."""
     p = plan(quick)
-    machine = machine_info()
+    machine = dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(p.repeats))
     runs = [simulate(name, build_scene(name, {"duration_s": QUICK_DURATION_S[name]} if quick else None))
             for name in BENCH_SCENES]
     steps = {"fixed": step_run(4000.0), "quarter-turn": step_run("quarter-turn")}

@@ -84,11 +84,13 @@ def step_response(out, run: SimRun) -> tuple[np.ndarray, np.ndarray]:
 
 def group_delay_s(t_av: np.ndarray, resp: np.ndarray, t_end_s: float, final_s: float = 1.0) -> float:
     """Centroid of the impulse response: the integral of (g - step response) / g after the step,
-    g the final value (mean over the last final_s), with the output held between estimates (what a
+    g the final value (mean over the last final_s, at most the second half of the record after the
+    step), with the output held between estimates (what a
     consumer of the stream sees). Mean over the axes; NaN without estimates on both sides."""
     after = t_av >= STEP_AT_S
     if not np.any(after) or not np.any(t_av < STEP_AT_S):
         return math.nan
+    final_s = min(final_s, 0.5 * (t_end_s - STEP_AT_S))  # never reach back into the transient
     final = np.mean(resp[t_av >= t_end_s - final_s], axis=0)
     knots = np.concatenate([[STEP_AT_S], t_av[after], [t_end_s]])
     held = np.vstack([resp[~after][-1:], resp[after]])  # until the first estimate after the step

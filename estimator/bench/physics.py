@@ -81,13 +81,18 @@ def _accel_freq(method: str, floor: float, delay_s: float) -> Expectation:
 
 
 def _ripple(method: str, floor: float, delay_s: float) -> Expectation:
-    if method in ("demod", "quarter-turn"):
-        return Expectation(
-            _excess(floor) / (RADIUS_M * W * W),
-            "the centripetal term r w^2 (1 + eps sin theta)^2 gains 2 eps r w^2 sin theta, at the disc "
-            "frequency like an acceleration: eps r w^2 per axis after the two-disc average; the readings "
-            "alone cannot tell it from acceleration (not flagged; compensating r w_measured^2 per sample, "
-            "as kalman does, removes it)")
+    centripetal = ("the centripetal term r w^2 (1 + eps sin theta)^2 gains 2 eps r w^2 sin theta, at the disc "
+                   "frequency like an acceleration: eps r w^2 per axis after the two-disc average")
+    if method == "demod":
+        return Expectation(_excess(floor) / (RADIUS_M * W * W),
+                           centripetal + "; the readings alone cannot tell it from acceleration and the "
+                           "window's rate checks see whole turns (not flagged; subtracting r w_measured^2 per "
+                           "sample, as kalman does, removes it)")
+    if method == "quarter-turn":
+        return Expectation(_excess(floor) / (RADIUS_M * W * W),
+                           centripetal + "; flagged NOT_AT_SPEED once r |w_a^2 - w_b^2| between the turn's "
+                           "halves exceeds max_dc_change_m_s2 (0.05 m/s^2), i.e. from eps of a few 1e-4, "
+                           "before the error grows")
     if method == "kalman":
         return Expectation(None, "subtracts r w_measured^2 from every reading, so the ripple's centripetal "
                                  "term cancels (given an instantaneous rate measurement); a ripple beyond "
@@ -158,10 +163,15 @@ def _saturation(method: str, floor: float, delay_s: float) -> Expectation:
     if method == "strapdown":
         return Expectation(None, "fixed sensors see only |A| = g, far inside the range")
     onset = 0.98 - G / FULL_SCALE_M_S2
-    return Expectation(None, f"the discs about X and Y read -r w^2 +- g: at r w^2 / FS >= {onset:.3f} "
-                             "(0.98 FS with gravity) their readings enter the saturation margin and are "
-                             "flagged SATURATED, before they clip at FS; then Z (seen by those two) is "
-                             "unobservable and the estimate invalid")
+    why = (f"the discs about X and Y read -r w^2 +- g: from r w^2 / FS = {onset:.3f} (0.98 FS with gravity) "
+           "part of each turn lies in the saturation margin (SATURATED), before the readings clip at FS")
+    if method == "kalman":
+        why += ("; kalman skips only those samples and keeps the rest of each turn, so it stays valid and "
+                "accurate until r w^2 itself reaches the margin (every sample of the disc about Z saturated)")
+    else:
+        why += ("; a window (turn) holding one is unusable for that disc, so Z (seen only by those two discs) "
+                "is NaN and the estimate invalid; X and Y come from the disc about Z until r w^2 reaches 0.98 FS")
+    return Expectation(None, why)
 
 
 def _drops(method: str, floor: float, delay_s: float, span_samples: float, hidden: bool) -> Expectation:

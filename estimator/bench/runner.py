@@ -75,6 +75,19 @@ def throughput_samples_per_s(cfg: Config, run: SimRun, repeats: int) -> float:
     return float(np.median(rates))
 
 
+def yardstick_rows_per_s(repeats: int, n_rows: int = 1 << 20) -> float:
+    """A machine baseline measured the same way: rows per CPU second of drawing three standard
+    normals a row (numpy), median of `repeats`; throughputs divided by it compare across machines."""
+    rng = np.random.default_rng(0)
+    rates = []
+    for _ in range(repeats):
+        cpu0 = time.process_time()
+        for _ in range(0, n_rows, CHUNK_ROWS):
+            rng.standard_normal((CHUNK_ROWS, 3))
+        rates.append(n_rows / max(time.process_time() - cpu0, 1e-9))
+    return float(np.median(rates))
+
+
 def warm_up(cfg: Config, run: SimRun) -> None:
     """Compile (or load from cache) the method's kernels before anything is timed."""
     run_config(cfg, run.keep_rows(np.arange(len(run.samples)) < min(len(run.samples), 20000)), chunk_rows=4096)

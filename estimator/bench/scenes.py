@@ -2,8 +2,8 @@
 overrides, and simulated whole: the rig's samples, the fixed (strapdown) twins and the truth.
 
 The step scene (a 1 m/s^2 step of the specific force on every body axis, noise-free) is a
-replay of a CSV written to a temporary folder: the model's replay spline through knots 1 ms
-apart makes the step sharp to within a few milliseconds.
+replay of a CSV written to a temporary folder: the model's replay spline through knots one
+sample period (0.25 ms) apart makes the step sharp to within about a millisecond.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ STEP_M_S2 = 1.0
 STEP_AT_S = 1.5
 """The step scene: specific force (0, 0, g) until STEP_AT_S (longer than the longest window of the
 benchmark, 16 turns), then STEP_M_S2 more on every axis."""
-STEP_KNOT_S = 1e-3
+STEP_KNOT_S = 2.5e-4
 
 
 def merge(base: dict, overrides: dict) -> dict:

@@ -108,14 +108,14 @@ def evaluate(cond: Condition, value, method: str, run: SimRun, delay_s: float) -
 
 
 def run_sweeps(quick: bool = False, *, duration_s: float | None = None, methods=None, only=None,
-               progress: bool = True) -> tuple[list[Point], dict[str, float]]:
+               delays: dict[str, float] | None = None, progress: bool = True) -> tuple[list[Point], dict[str, float]]:
     """Every condition, every value, every method; scenes of duration_s (default 4 s quick, 12 s).
-    Returns the points and each method's group delay."""
+    Returns the points and each method's group delay (measured unless `delays` gives them)."""
     duration_s = duration_s or (4.0 if quick else 12.0)
     methods = list(methods or SWEEP_METHODS)
     conds = [c for c in conditions(quick) if only is None or c.name in only]
     total = sum(len(c.points) for c in conds) * len(methods)
-    delays = group_delays()
+    delays = delays or group_delays()
     points = []
     warmed = set()
     with tqdm(total=total, unit="point", desc="stability", disable=None if progress else True) as bar:
