@@ -223,3 +223,35 @@ def test_reprocess_refuses_a_calibration_of_another_rig(calibrated, flight_log, 
     bad = tmp_path / "bad.toml"
     bad.write_text("format = 1\n")
     one_line_error(rig("reprocess", flight_log["run"], "--cal", bad, "-o", out), str(bad), "format")
+
+
+# --- rig acquire --cal ----------------------------------------------------------------------------
+def test_acquire_applies_the_calibration_to_the_live_estimates(calibrated, mock_rig, tmp_path):
+    """The live estimates of `rig acquire --cal` equal `rig reprocess --cal` of the raw log it wrote."""
+    cal_path = calibrated[1]
+    out, est = tmp_path / "run.h5", tmp_path / "run.est.h5"
+    with virtual_rig(scene(mock_rig[1]), "calibration-acquire", EmulatorConfig(realtime=False), unbounded=True):
+        p = rig("acquire", "--can", "virtual:calibration-acquire", "--speed", "100", "--duration", "1", "-o", out,
+                "--quiet", "--method", "demod", "--cal", cal_path)
+    assert p.returncode == 0, p.stderr
+    with LogReader(out) as log:
+        assert log.attr("calibration") == json.loads(json.dumps(to_toml_dict(read_calibration(cal_path))))
+        live = log.estimates("demod")
+        raw_rows = log.column("samples/accel")
+    assert rig("reprocess", out, "--method", "demod", "--cal", cal_path, "-o", est, "--quiet").returncode == 0
+    again = _estimates(est)
+    assert len(live["t"]) == len(again["t"]) > 10
+    np.testing.assert_allclose(live["accel"], again["accel"], rtol=0, atol=1e-9, equal_nan=True)
+    # the log keeps what the rig measured: the DC level still holds the bias and the raw scale
+    assert abs(np.mean(raw_rows[-2000:, 0]) + (1 + 0.012) * 0.00515 * 100.0 ** 2 - 0.05) < 0.05
+
+
+def test_acquire_refuses_a_calibration_of_another_rig(calibrated, mock_rig, tmp_path):
+    other = tmp_path / "other.toml"
+    write_calibration(other, dataclasses.replace(read_calibration(calibrated[1]), serial_number="OTHER-9"))
+    out = tmp_path / "run.h5"
+    with virtual_rig(scene(mock_rig[1]), "calibration-refuse", EmulatorConfig(realtime=False), unbounded=True):
+        p = rig("acquire", "--can", "virtual:calibration-refuse", "--speed", "100", "--duration", "1", "-o", out,
+                "--quiet", "--cal", other)
+    one_line_error(p, str(other), "calibration is for rig 'OTHER-9', this rig is 'CAL-0001'")
+    assert not out.exists()

@@ -152,6 +152,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("quiet", ("--quiet",), _bool, "no status line", kind="flag"),
     Option("plot", ("--plot",), _bool, "show the channels, disc speeds and estimates live in a window",
            kind="flag"),
+    Option("cal", ("--cal",), _text, "apply this calibration (rig calibrate) to the live estimators; it is "
+           "stored in the log (attribute calibration), the samples stay raw", "CAL.toml"),
 )
 OPTION_BY_KEY = {o.key: o for o in OPTIONS}
 EXCLUSIVE = (("port", "can"), ("speed", "speeds"))
@@ -252,6 +254,8 @@ class SessionSettings:
     progress: bool = False
     quiet: bool = False
     plot: bool = False
+    calibration: Path | None = None
+    """A calibration file of the rig, for the live estimators."""
     session: dict[str, Any] = field(default_factory=dict)
     """The merged settings as given (session-file keys), stored in the log."""
 
@@ -306,6 +310,7 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
         progress=merged.get("progress", False),
         quiet=merged.get("quiet", False),
         plot=merged.get("plot", False),
+        calibration=Path(merged["cal"]) if "cal" in merged else None,
         session=dict(merged),
     )
 

@@ -7,13 +7,16 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from daq.layout import LogContents, LogWriter
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
 from .live_estimates import LiveEstimators
+
+if TYPE_CHECKING:
+    from estimator.calibration import Calibration
 
 FLUSH_INTERVAL_S = 0.5
 """Rows taken from the driver are durable (and visible to SWMR readers) within this (plus one
@@ -29,9 +32,16 @@ class Recorder:
     estimator gets the parameters it knows of `estimator_params`."""
 
     def __init__(self, path: Path, *, rig: RigInfo, attrs: dict[str, Any], methods: tuple[str, ...],
-                 estimator_params: dict[str, str], overwrite: bool) -> None:
+                 estimator_params: dict[str, str], overwrite: bool, calibration: Calibration | None = None) -> None:
         self._lock = threading.Lock()
-        self._estimators = (LiveEstimators(methods, rig, estimator_params, self._append_estimates)
+        self._apply = None
+        est_rig = rig
+        if calibration is not None:  # the estimator package (numba) is imported only when needed
+            from estimator.calibration import apply_calibration, calibrated_rig_info
+
+            est_rig = calibrated_rig_info(rig, calibration)
+            self._apply = lambda batch: apply_calibration(batch, calibration)
+        self._estimators = (LiveEstimators(methods, est_rig, estimator_params, self._append_estimates)
                             if methods else None)
         try:
             self._writer = LogWriter(path, source="acquire", attrs=attrs, overwrite=overwrite,
@@ -65,7 +75,7 @@ class Recorder:
         with self._lock:
             self._writer.append(batch)
         if self._estimators is not None:
-            self._estimators.put(batch)
+            self._estimators.put(batch if self._apply is None else self._apply(batch))
 
     def _append_estimates(self, method: str, e) -> None:
         with self._lock:

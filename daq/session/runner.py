@@ -106,6 +106,12 @@ class Session:
     def run(self) -> Outcome:
         s = self.s
         check_writable(s.output, "-o", s.overwrite)
+        cal = None
+        if s.calibration is not None:  # imports the estimator package (numba) only when needed
+            from daq.calfile import calibration_json, read_calibration
+            from estimator.calibration import check_rig
+
+            cal = read_calibration(s.calibration)
         if s.can_log is not None:
             check_writable(s.can_log, "--can-log", s.overwrite)
             self._can_log = CanFrameLog(s.can_log, overwrite=s.overwrite)
@@ -114,9 +120,13 @@ class Session:
             try:
                 info = rig.identify()
                 self._info = info
-                self._recorder = Recorder(s.output, rig=info, attrs={"rig": info.to_dict(), "session": s.session},
-                                          methods=s.methods, estimator_params=s.estimator_params,
-                                          overwrite=s.overwrite)
+                attrs = {"rig": info.to_dict(), "session": s.session}
+                if cal is not None:
+                    check_rig(cal, info, str(s.calibration))
+                    attrs["calibration"] = calibration_json(cal)
+                self._recorder = Recorder(s.output, rig=info, attrs=attrs, methods=s.methods,
+                                          estimator_params=s.estimator_params, overwrite=s.overwrite,
+                                          calibration=cal)
             except BaseException:
                 rig.close()
                 raise
