@@ -67,7 +67,7 @@ class StatusDisplay:
         self._bar = None
         if mode == "bar":
             self._bar = tqdm(total=duration_s, unit="s", file=self.stream, dynamic_ncols=True, leave=True,
-                             bar_format="{percentage:3.0f}%|{bar:20}| {postfix}", mininterval=0)
+                             bar_format="{percentage:3.0f}%|{bar:20}| {desc}", mininterval=0)
 
     @staticmethod
     def mode_for(stream: TextIO, progress: bool, quiet: bool) -> str:
@@ -85,7 +85,7 @@ class StatusDisplay:
         text = status.line(self.duration_s)
         if self._bar is not None:
             self._bar.n = min(status.recorded_s, self.duration_s)
-            self._bar.set_postfix_str(text, refresh=False)
+            self._bar.set_description_str(text, refresh=False)
             self._bar.refresh()
         elif self.mode == "lines":
             print(f"rig acquire: {text}", file=self.stream, flush=True)
