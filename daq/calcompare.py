@@ -57,7 +57,7 @@ def calibration_scene(scene: Scene, seed: int, attitude_deg=CALIBRATION_ATTITUDE
     """The scene's rig (true values, sensor errors) at rest in the calibration pose."""
     rig = dataclasses.replace(scene.rig, spin_reversal_period_s=0.0, disc_rates_rad_s=(0.0, 0.0, 0.0))
     motion = StaticMotion(roll_deg=attitude_deg[0], pitch_deg=attitude_deg[1])
-    return dataclasses.replace(scene, rig=rig, motion=motion, seed=seed, duration_s=1e6)
+    return dataclasses.replace(scene, rig=rig, motion=motion, seed=seed)
 
 
 def calibrate_simulated(scene: Scene, dwell_s: float, *, seed: int, speeds=None,
