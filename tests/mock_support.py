@@ -15,7 +15,7 @@ import numpy as np
 import serial
 import tomli_w
 
-from drivers.protocol import CanDecoder, Frame, FrameDecoder, Message, encode, encode_can
+from drivers.protocol import CanDecoder, Frame, FrameDecoder, Heartbeat, Message, Samples, State, Status, encode, encode_can
 from mock_hw.model import Simulator, load_scene
 
 REPO = Path(__file__).resolve().parents[1]
@@ -152,6 +152,30 @@ class RawCan:
 
     def close(self) -> None:
         self.bus.shutdown()
+
+
+HEARTBEAT_S = 0.1
+STREAM_GUARD_S = 120.0
+
+
+def stream_until(client, reason: str, on_samples) -> None:
+    """Stream (already started) with heartbeats every 100 ms, passing each SAMPLES message to
+    on_samples, until a STATUS gives `reason` (periodic STATUS repeats it if one is lost). A
+    FAULT STATUS, or no such STATUS in STREAM_GUARD_S, fails the test."""
+    deadline = time.monotonic() + STREAM_GUARD_S
+    next_beat = time.monotonic()
+    while time.monotonic() < deadline:
+        f = client.next(lambda f: isinstance(f.msg, (Samples, Status)))
+        if isinstance(f.msg, Samples):
+            on_samples(f.msg)
+        elif f.msg.reason == reason:
+            return
+        else:
+            assert f.msg.state != State.FAULT, f.msg
+        if time.monotonic() >= next_beat:
+            client.send(Heartbeat())
+            next_beat = time.monotonic() + HEARTBEAT_S
+    raise AssertionError(f"no STATUS with reason {reason!r}")
 
 
 def slcan_bus(path: str) -> can.BusABC:

@@ -15,9 +15,10 @@ import pytest
 import serial
 
 from daq.layout import LogReader
-from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream, Status
+from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream
 from mock_hw.model import load_scene
-from mock_support import REPO, RawSerial, RigMockProcess, reference_rows, scene_table, wrapped_counts_error, write_scene
+from mock_support import (REPO, RawSerial, RigMockProcess, reference_rows, scene_table, stream_until,
+                          wrapped_counts_error, write_scene)
 from rigcore.batch import SampleBatch
 
 
@@ -136,13 +137,8 @@ def test_fast_stream_is_row_for_row_what_rig_sim_writes(scene_path, tmp_path):
     c = RawSerial(mock.url)
     c.send(Hello())
     c.send(StartStream())
-    got = []
-    while True:  # no SET_SPEED: the discs do what the scene says, as in `rig sim`
-        f = c.next(lambda f: isinstance(f.msg, (Samples, Status)))
-        if isinstance(f.msg, Samples):
-            got.append(f.msg.rows)
-        elif f.msg.reason == "end of scene":
-            break
+    got = []  # no SET_SPEED: the discs do what the scene says, as in `rig sim`
+    stream_until(c, "end of scene", lambda m: got.append(m.rows))
     c.close()
     assert mock.stop()[0] == 0
     rows = np.concatenate(got)

@@ -10,16 +10,15 @@ import numpy as np
 import pytest
 import serial
 
-from drivers.protocol import Frame, Heartbeat, Hello, Samples, StartStream, Status
+from drivers.protocol import Heartbeat, Hello, Samples, StartStream, Status
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig, FaultInjector
 from mock_hw.model import Simulator, load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
-from mock_support import REPLY_TIMEOUT_S, RawSerial, scene_table, write_scene
+from mock_support import REPLY_TIMEOUT_S, RawSerial, scene_table, stream_until, write_scene
 
 ODR_HZ = 1000.0
 DURATION_S = 3.0
-HEARTBEAT_S = 0.1
 
 
 @pytest.fixture(scope="module")
@@ -46,21 +45,10 @@ class Run:
         self.client = RawSerial(self.thread.url)
 
     def stream_to_end(self, until: str = "end of scene") -> "Run":
-        """Heartbeats on, until a STATUS gives `until` as its reason (periodic STATUS repeats it
-        if one is lost)."""
-        c = self.client
-        c.send(Hello())
-        c.send(StartStream())
-        next_beat = time.monotonic()
-        while True:
-            f = c.next(lambda f: isinstance(f.msg, (Samples, Status)))
-            if isinstance(f.msg, Samples):
-                self.samples.append((time.time(), f.msg))
-            elif f.msg.reason == until:
-                break
-            if time.monotonic() >= next_beat:
-                c.send(Heartbeat())
-                next_beat = time.monotonic() + HEARTBEAT_S
+        """Until a STATUS gives `until` as its reason."""
+        self.client.send(Hello())
+        self.client.send(StartStream())
+        stream_until(self.client, until, lambda m: self.samples.append((time.time(), m)))
         return self
 
     def finish(self) -> dict:
