@@ -18,7 +18,6 @@ from estimator.calibration import (FitLimits, apply_calibration, calibrated_rig_
                                    fit_calibration, schedule)
 from estimator.calibration.gravity import attitude_to_force
 from mock_hw.model import Simulator, load_scene
-from mock_hw.model.motion import world_to_body
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.errors import UserError
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import tomli_w
 
-from calibration_support import DIAGONAL_DEG, check_against_truth, rig_table, scene, true_values
+from calibration_support import DIAGONAL_DEG, check_against_truth, rig_table, scene
 from daq.cli import main
 from daq.calfile import CalibrationFileError, read_calibration, to_toml_dict, write_calibration
 from daq.layout import LogReader

@@ -71,30 +71,48 @@ def fit_calibration(sweeps: list[Sweep], rig: RigInfo, gravity_m_s2: float = STA
     if not grav.unobservable and not moving:  # precision means little for a rig that moved
         problems += _precision_problems(discs, grav, limits)
     for d, f in enumerate(stage1):
-        red = max(f.reduced_chi2_dc, f.reduced_chi2_harm)
+        red = _scatter(f)
         if 2.0 < red <= limits.max_reduced_chi2:
             warnings.append(f"disc {AXES[d]}: window scatter {red:.1f} x the noise; uncertainties inflated")
-    summary = FitSummary(
+    summary = _summary(sweeps, dwells, stage1, grav, gravity_m_s2, attitudes, warnings)
+    return FitResult(discs, summary, tuple(problems), _details(stage1, grav, len(sweeps)))
+
+
+def _scatter(f: DiscFit) -> float:
+    """The larger of a disc's two window-scatter statistics (NaN if neither could be computed)."""
+    return _max_finite([f.reduced_chi2_dc, f.reduced_chi2_harm])
+
+
+def _max_finite(values) -> float:
+    finite = [float(v) for v in values if math.isfinite(v)]
+    return max(finite) if finite else math.nan
+
+
+def _summary(sweeps, dwells, stage1: list[DiscFit], grav: GravityFit, gravity_m_s2: float, attitudes,
+             warnings: list[str]) -> FitSummary:
+    poses = range(len(sweeps))
+    return FitSummary(
         gravity_m_s2=gravity_m_s2, poses=len(sweeps), attitude_known=all(a is not None for a in attitudes),
         speeds_rad_s=tuple(sorted({round(dw.rate_rad_s, 1) for ds in dwells[0] for dw in ds})),
         dwells=sum(len(ds) for ds in dwells[0]), samples=max(f.n_samples for f in stage1),
-        reduced_chi2=float(max(max(f.reduced_chi2_dc, f.reduced_chi2_harm) for f in stage1)),
+        reduced_chi2=_max_finite([_scatter(f) for f in stage1]),
         body_rate_rad_s=tuple(f.body_rate_rad_s[0] for f in stage1),
-        attitudes_deg=tuple(tuple(math.degrees(v) for v in force_to_attitude(grav.forces_m_s2[p]))
-                            for p in range(len(sweeps))),
-        attitudes_sigma_deg=tuple(tuple(math.degrees(v) for v in grav.attitude_sigma_rad[p])
-                                  for p in range(len(sweeps))),
+        attitudes_deg=tuple(tuple(math.degrees(v) for v in force_to_attitude(grav.forces_m_s2[p])) for p in poses),
+        attitudes_sigma_deg=tuple(tuple(math.degrees(v) for v in grav.attitude_sigma_rad[p]) for p in poses),
         warnings=tuple(warnings))
-    details = {AXES[d]: {"reduced_chi2_dc": stage1[d].reduced_chi2_dc,
-                         "reduced_chi2_gravity": stage1[d].reduced_chi2_harm,
-                         "in_plane_gravity_m_s2": grav.in_plane_m_s2(d).tolist(),
-                         "bias_per_pose_m_s2": [stage1[d].bias(p)[0] for p in range(len(sweeps))],
-                         "bias_reference_t_s": list(stage1[d].t_ref_s),
-                         "drift_m_s3": [stage1[d].drift(p)[0] for p in range(len(sweeps))]}
-               for d in range(3)}
-    details["gravity_fit_chi2"] = grav.chi2
-    details["gravity_fit_dof"] = grav.dof
-    return FitResult(discs, summary, tuple(problems), details)
+
+
+def _details(stage1: list[DiscFit], grav: GravityFit, poses: int) -> dict:
+    """Per-disc diagnostics for reports (not part of the calibration file)."""
+    out: dict = {AXES[d]: {"reduced_chi2_dc": f.reduced_chi2_dc, "reduced_chi2_gravity": f.reduced_chi2_harm,
+                           "in_plane_gravity_m_s2": grav.in_plane_m_s2(d).tolist(),
+                           "bias_per_pose_m_s2": [f.bias(p)[0] for p in range(poses)],
+                           "bias_reference_t_s": list(f.t_ref_s),
+                           "drift_m_s3": [f.drift(p)[0] for p in range(poses)]}
+                 for d, f in enumerate(stage1)}
+    out["gravity_fit_chi2"] = grav.chi2
+    out["gravity_fit_dof"] = grav.dof
+    return out
 
 
 def _motion_problems(stage1: list[DiscFit], limits: FitLimits, rig: RigInfo) -> list[str]:
