@@ -56,76 +56,26 @@ def _features(t, seq, angle, accel, sat_level, max_gap_s, state_f, state_i, phi,
     state_i[2] = g
 
 
-class History:
-    """The latest samples (at least `keep_s` seconds) with their features, plus per-row arrays a
-    method adds (`extra`). Row 0 of the arrays is sample number `abs0` of the stream."""
+class FeatureStream:
+    """phi, psi, gap and saturation counts of each new batch, continuing from the previous one."""
 
-    def __init__(self, keep_s: float, sat_level_m_s2: float, max_gap_s: float):
-        self.keep_s = keep_s
+    def __init__(self, sat_level_m_s2: float, max_gap_s: float):
         self._sat = sat_level_m_s2
         self._gap = max_gap_s
         self._sf = np.zeros(10)
-        self._si = np.zeros(6, dtype=np.int64)
-        self.abs0 = 0
-        self.t = np.empty(0)
-        self.seq = np.empty(0, np.int64)
-        self.angle = np.empty((0, 3))
-        self.accel = np.empty((0, 3))
-        self.disc_rate = np.empty((0, 3))
-        self.phi = np.empty((3, 0))
-        self.psi = np.empty((3, 0))
-        self.gapc = np.empty(0, np.int64)
-        self.satc = np.empty((3, 0), np.int64)
-        self.extra: dict[str, np.ndarray] = {}
+        self._si = np.zeros(6, np.int64)
 
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @property
-    def at_stream_start(self) -> bool:
-        """True while row 0 is the first sample of the stream (nothing trimmed yet)."""
-        return self.abs0 == 0
-
-    def append(self, batch: SampleBatch, **extra: np.ndarray) -> int:
-        """Add a batch (and the method's per-row arrays for it); returns the index of its first row."""
+    def compute(self, batch: SampleBatch):
+        """(phi (3, n), psi (3, n), gapc (n,), satc (3, n)) for the batch's rows."""
         n = len(batch)
-        t = np.ascontiguousarray(batch.t_s, dtype=np.float64)
-        seq = np.ascontiguousarray(batch.seq, dtype=np.int64)
-        angle = np.ascontiguousarray(batch.angle_rad, dtype=np.float64)
-        accel = np.ascontiguousarray(batch.accel_m_s2, dtype=np.float64)
         phi, psi = np.empty((3, n)), np.empty((3, n))
         gapc, satc = np.empty(n, np.int64), np.empty((3, n), np.int64)
-        _features(t, seq, angle, accel, self._sat, self._gap, self._sf, self._si, phi, psi, gapc, satc)
-        first = len(self.t)
-        self.t = np.concatenate([self.t, t])
-        self.seq = np.concatenate([self.seq, seq])
-        self.angle = np.concatenate([self.angle, angle])
-        self.accel = np.concatenate([self.accel, accel])
-        self.disc_rate = np.concatenate([self.disc_rate, np.asarray(batch.disc_rate_rad_s, np.float64)])
-        self.phi = np.concatenate([self.phi, phi], axis=1)
-        self.psi = np.concatenate([self.psi, psi], axis=1)
-        self.gapc = np.concatenate([self.gapc, gapc])
-        self.satc = np.concatenate([self.satc, satc], axis=1)
-        for name, arr in extra.items():
-            old = self.extra.get(name)
-            self.extra[name] = arr if old is None else np.concatenate([old, arr])
-        return first
-
-    def trim(self) -> None:
-        """Drop rows no future window can reach: keep every row within keep_s of the newest, plus one."""
-        if not len(self.t):
-            return
-        k = int(np.searchsorted(self.t, self.t[-1] - self.keep_s, side="left")) - 1
-        if k <= 0:
-            return
-        self.abs0 += k
-        for name in ("t", "seq", "angle", "accel", "disc_rate", "gapc"):
-            setattr(self, name, getattr(self, name)[k:].copy())
-        for name in ("phi", "psi", "satc"):
-            setattr(self, name, getattr(self, name)[:, k:].copy())
-        self.extra = {name: arr[k:].copy() for name, arr in self.extra.items()}
+        _features(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.seq, np.int64),
+                  np.ascontiguousarray(batch.angle_rad, np.float64), np.ascontiguousarray(batch.accel_m_s2, np.float64),
+                  self._sat, self._gap, self._sf, self._si, phi, psi, gapc, satc)
+        return phi, psi, gapc, satc
 
 
 def end_rows(t: np.ndarray, t_out: np.ndarray) -> np.ndarray:
-    """Index of the last sample at or before each output time."""
+    """Index of the last sample at or before each output time (-1: before the first)."""
     return np.searchsorted(t, t_out, side="right") - 1

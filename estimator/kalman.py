@@ -24,7 +24,7 @@ from rigcore.riginfo import RigInfo
 from .base import Estimator
 from .common import RateParams, ValidityParams
 from .estimates import Estimates
-from .features import History, end_rows
+from .features import FeatureStream, end_rows
 from .flags import Invalid, bit
 from .grid import OutputGrid
 from .params import param
@@ -170,7 +170,7 @@ class KalmanEstimator(Estimator):
         self.rig = rig
         self.radius = np.asarray(rig.radius_m, np.float64)
         self._gap_s = params.gap_s(rig)
-        self._hist = History(0.0, params.saturation_level_m_s2(rig), self._gap_s)
+        self._features = FeatureStream(params.saturation_level_m_s2(rig), self._gap_s)
         self._grid = OutputGrid(params.rate_hz)
         self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
         self.x = np.zeros(NX)
@@ -194,23 +194,25 @@ class KalmanEstimator(Estimator):
         n = len(batch)
         if not n:
             return Estimates.empty()
-        h, pr = self._hist, self.params
-        first = h.append(batch)
-        t_out = self._grid.take(h.t[0] if h.at_stream_start else None, h.t[-1])
-        e = end_rows(h.t, t_out) - first
+        pr = self.params
+        _, _, gapc, _ = self._features.compute(batch)
+        t = np.ascontiguousarray(batch.t_s, np.float64)
+        t_out = self._grid.take(float(t[0]) if math.isnan(self._t_prev) else None, float(t[-1]))
+        e = end_rows(t, t_out)
         m = len(t_out)
         out_x, out_var = np.empty((m, NX)), np.empty((m, NX))
         out_w, out_flags, out_used = np.empty((m, 3)), np.zeros(m, np.uint32), np.zeros((m, 3), np.bool_)
         out_gate = np.zeros((m, 3), np.bool_)
-        t_end = np.where(e >= 0, h.t[np.maximum(e + first, 0)], self._t_prev)
-        filter_rows(h.t[first:], h.accel[first:], h.angle[first:], h.disc_rate[first:], h.gapc[first:],
+        t_end = np.where(e >= 0, t[np.maximum(e, 0)], self._t_prev)
+        filter_rows(t, np.ascontiguousarray(batch.accel_m_s2, np.float64),
+                    np.ascontiguousarray(batch.angle_rad, np.float64),
+                    np.ascontiguousarray(batch.disc_rate_rad_s, np.float64), gapc,
                     pr.saturation_level_m_s2(self.rig), self.radius, pr.accel_process_noise,
                     pr.bias_process_noise, pr.noise_var_m2_s4, pr.min_rate_rad_s, pr.rate_tolerance,
                     pr.steady_turns, pr.initial_var_m2_s4, self.x, self.p, self._sf, self._w_ref, self._gate,
                     self._last_sign, self._last_w, self._flags, self._used, self._gap_prev,
                     e.astype(np.int64), out_x, out_var, out_w, out_flags, out_used, out_gate)
-        self._t_prev = float(h.t[-1])
-        h.trim()
+        self._t_prev = float(t[-1])
         return self._estimates(t_out, t_end, out_x, out_var, out_w, out_flags, out_used, out_gate)
 
     def finish(self) -> Estimates:

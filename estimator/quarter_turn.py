@@ -20,7 +20,9 @@ from rigcore.riginfo import RigInfo
 from .base import Estimator
 from .common import RateParams, ValidityParams
 from .estimates import Estimates
+from .features import FeatureStream
 from .flags import Invalid
+from .fusion import fuse
 from .params import param
 from .rate import RateFromDC
 
@@ -150,6 +152,38 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
                 visit[d, 5] = 1.0 if abs(accel[i, d]) >= sat_level else 0.0
 
 
+@numba.njit(cache=True)
+def _merge_queues(q, qn, qpos, t_now, min_rate, max_turn_s, idx):
+    """Rows of turn results, one per disc at most, whose times are within half a turn of each
+    other; idx[row, disc] = queue position (-1: none). Stops while a disc with an empty queue could
+    still deliver a matching turn. Advances qpos; returns the number of rows."""
+    m = 0
+    while True:
+        t_min = np.inf
+        top = 0.0
+        for d in range(3):
+            if qpos[d] < qn[d]:
+                t_min = min(t_min, q[d, qpos[d], 0])
+                w = abs(q[d, qpos[d], 5])
+                if np.isfinite(w):
+                    top = max(top, w)
+        if t_min == np.inf:
+            return m
+        tol = math.pi / max(top, min_rate)
+        waiting = False
+        for d in range(3):
+            member = qpos[d] < qn[d] and q[d, qpos[d], 0] <= t_min + tol
+            if not member and qpos[d] >= qn[d]:
+                waiting = True
+        if waiting and t_now <= t_min + tol + max_turn_s:
+            return m
+        for d in range(3):
+            if qpos[d] < qn[d] and q[d, qpos[d], 0] <= t_min + tol:
+                idx[m, d] = qpos[d]
+                qpos[d] += 1
+        m += 1
+
+
 @dataclass(frozen=True)
 class QuarterTurnParams(ValidityParams, RateParams):
     max_dc_change_m_s2: float = param(
@@ -161,15 +195,16 @@ class QuarterTurnEstimator(Estimator):
     name = "quarter-turn"
 
     def __init__(self, rig: RigInfo, params: QuarterTurnParams):
-        from .features import History
-
         self.params = params
         self.rig = rig
-        self._hist = History(0.0, params.saturation_level_m_s2(rig), params.gap_s(rig))
+        self._features = FeatureStream(params.saturation_level_m_s2(rig), params.gap_s(rig))
         self._visit = np.full((3, 6), -1.0)
         self._turn = np.zeros((3, 2 + 5 * 4))
         self._gap_prev = np.zeros(1, np.int64)
-        self._queues: list[list] = [[], [], []]
+        self._q = np.empty((3, 1, _RES))
+        self._qf = np.zeros((3, 1), np.uint32)
+        self._qn = np.zeros(3, np.int64)
+        self._qpos = np.zeros(3, np.int64)
         self.max_turn_s = 2.0 * math.pi / params.min_rate_rad_s
         self._dc_tol = params.max_dc_change_m_s2 / np.asarray(rig.radius_m, np.float64)  # limit on |wa^2 - wb^2|
         self._rate = RateFromDC(params, rig.radius_m, 1.5 * rig.max_rate_rad_s / (2.0 * math.pi) + 1.0)
@@ -177,21 +212,19 @@ class QuarterTurnEstimator(Estimator):
     def update(self, batch: SampleBatch) -> Estimates:
         if not len(batch):
             return Estimates.empty()
-        h = self._hist
-        first = h.append(batch)
         n = len(batch)
+        phi, _, gapc, _ = self._features.compute(batch)
         res = np.empty((3, n + 3, _RES))
         res_flag = np.zeros((3, n + 3), np.uint32)
         res_n = np.zeros(3, np.int64)
         p = self.params
-        _pick(h.t[first:], h.angle[first:], h.accel[first:], h.phi[:, first:], h.gapc[first:], self._gap_prev,
+        _pick(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.angle_rad, np.float64),
+              np.ascontiguousarray(batch.accel_m_s2, np.float64), phi, gapc, self._gap_prev,
               p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._dc_tol, self._visit,
               self._turn,
               res, res_flag, res_n)
         self._queue(res, res_flag, res_n)
-        out = self._merge(float(h.t[-1]))
-        h.trim()
-        return out
+        return self._merge(float(batch.t_s[-1]))
 
     def finish(self) -> Estimates:
         """End of stream: the last visit of each disc is complete too (it may close a turn)."""
@@ -208,8 +241,20 @@ class QuarterTurnEstimator(Estimator):
         return self._merge(math.inf)
 
     def _queue(self, res, res_flag, res_n) -> None:
+        """Append new per-disc turn results to the queues (dropping the ones already merged)."""
+        keep = [slice(self._qpos[d], self._qn[d]) for d in range(3)]
+        n_new = max(int(self._qn[d] - self._qpos[d] + res_n[d]) for d in range(3))
+        q = np.empty((3, max(n_new, 1), _RES))
+        qf = np.zeros((3, max(n_new, 1)), np.uint32)
+        qn = np.zeros(3, np.int64)
         for d in range(3):
-            self._queues[d].extend((*res[d, k], int(res_flag[d, k])) for k in range(res_n[d]))
+            old = self._qn[d] - self._qpos[d]
+            q[d, :old] = self._q[d, keep[d]]
+            qf[d, :old] = self._qf[d, keep[d]]
+            q[d, old:old + res_n[d]] = res[d, :res_n[d]]
+            qf[d, old:old + res_n[d]] = res_flag[d, :res_n[d]]
+            qn[d] = old + res_n[d]
+        self._q, self._qf, self._qn, self._qpos = q, qf, qn, np.zeros(3, np.int64)
 
     def _merge(self, t_now: float) -> Estimates:
         """Group the three discs' turns that belong together (times within half a turn) into rows.
@@ -217,43 +262,23 @@ class QuarterTurnEstimator(Estimator):
         A group is closed once no disc can still deliver a matching turn, so the grouping does
         not depend on chunking.
         """
-        rows = []
-        q = self._queues
-        while any(q):
-            heads = [qq[0] if qq else None for qq in q]
-            t_min = min(hd[0] for hd in heads if hd is not None)
-            rates = [abs(hd[5]) for hd in heads if hd is not None and math.isfinite(hd[5])]
-            tol = 0.5 * 2.0 * math.pi / max(max(rates, default=0.0), self.params.min_rate_rad_s)
-            members = [d for d in range(3) if heads[d] is not None and heads[d][0] <= t_min + tol]
-            waiting = any(not q[d] for d in range(3) if d not in members)
-            if waiting and t_now <= t_min + tol + self.max_turn_s:
-                break
-            rows.append([(d, q[d].pop(0)) for d in members])
-        return self._rows(rows)
+        cap = int(self._qn.sum()) + 1
+        idx = np.full((cap, 3), -1, np.int64)
+        m = _merge_queues(self._q, self._qn, self._qpos, t_now, self.params.min_rate_rad_s, self.max_turn_s, idx)
+        return self._rows(idx[:m])
 
-    def _rows(self, rows) -> Estimates:
-        m = len(rows)
+    def _rows(self, idx) -> Estimates:
+        m = len(idx)
         if m == 0:
             return Estimates.empty()
-        t = np.empty(m)
-        cos = np.full((m, 3), np.nan)
-        sin = np.full((m, 3), np.nan)
-        dc = np.full((m, 3), np.nan)
-        dcv = np.full((m, 3), np.nan)
-        w = np.full((m, 3), np.nan)
-        reason = np.zeros(m, np.uint32)
-        for i, members in enumerate(rows):
-            t[i] = sum(r[0] for _, r in members) / len(members)
-            present = {d for d, _ in members}
-            for d in range(3):
-                if d not in present:
-                    reason[i] |= _MISSING
-            for d, r in members:
-                reason[i] |= r[7]
-                if r[7] == 0:
-                    cos[i, d], sin[i, d], dc[i, d], dcv[i, d], w[i, d] = r[1], r[2], r[3], r[4], r[5]
-        from .fusion import fuse
-
+        present = idx >= 0
+        d_idx = np.broadcast_to(np.arange(3), idx.shape)
+        res = self._q[d_idx, np.maximum(idx, 0)]  # (m, 3, _RES)
+        flag = np.where(present, self._qf[d_idx, np.maximum(idx, 0)], 0).astype(np.uint32)
+        t = np.where(present, res[:, :, 0], 0.0).sum(axis=1) / present.sum(axis=1)
+        reason = np.bitwise_or.reduce(flag, axis=1) | np.where(present.all(axis=1), 0, _MISSING).astype(np.uint32)
+        good = present & (flag == 0)
+        cos, sin, dc, dcv, w = (np.where(good, res[:, :, c], np.nan) for c in (1, 2, 3, 4, 5))
         accel = fuse(cos, sin)
         ok = np.isfinite(dc)
         omega, rate_reason = self._rate.process(t, dc, w, ok, dcv)

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from rigcore.constants import STANDARD_GRAVITY_M_S2
+from rigcore.riginfo import RigInfo
 
 from .conditions import BASE_NOISE_VAR, DISC_RATE_RAD_S, FULL_SCALE_M_S2, RADIUS_M
 from .stability import FAIL_FACTOR, SWEEP_METHODS
@@ -44,7 +45,7 @@ def _window_turns() -> int:
     return SWEEP_METHODS["demod"][0].param_dict.get("window_turns", 4)
 
 
-def _response(method: str, f_hz: float, delay_s: float) -> complex:
+def _response(method: str, f_hz: float) -> complex:
     """Response of a method's estimate to a sinusoid at f_hz, at the instant the estimate refers to."""
     if method == "demod":
         return complex(np.sinc(f_hz * _window_turns() * TURN_S))
@@ -52,12 +53,18 @@ def _response(method: str, f_hz: float, delay_s: float) -> complex:
         return complex(math.cos(math.pi * f_hz * TURN_S / 2) * math.cos(math.pi * f_hz * TURN_S / 4))
     if method == "strapdown":
         return complex(np.sinc(f_hz / SWEEP_METHODS["strapdown"][0].param_dict["rate_hz"]))
-    return 1.0 / (1.0 + 2j * math.pi * f_hz * delay_s)  # kalman: first-order lag, time constant = delay
+    raise ValueError(f"no closed-form response for {method}")
 
 
 def _accel_freq(method: str, floor: float, delay_s: float) -> Expectation:
+    if method == "kalman":
+        return Expectation(None, "bandwidth: the acceleration states are random walks of intensity "
+                                 "accel_process_noise, so the estimate follows the motion with a lag (its group "
+                                 f"delay here {delay_s * 1e3:.0f} ms, output hold included); no closed form for "
+                                 "this six-state filter's response, hence no prediction")
+
     def excess(f):
-        return ACCEL_AMP_M_S2 * abs(1.0 - _response(method, f, delay_s)) / math.sqrt(2.0) - _excess(floor)
+        return ACCEL_AMP_M_S2 * abs(1.0 - _response(method, f)) / math.sqrt(2.0) - _excess(floor)
 
     grid = np.geomspace(1e-3, 1e3, 241)
     above = [i for i, f in enumerate(grid) if excess(f) > 0]
@@ -71,9 +78,6 @@ def _accel_freq(method: str, floor: float, delay_s: float) -> Expectation:
         "quarter-turn": "bandwidth and aliasing: each axis is the mean of two half-differences taken half a turn "
                         "apart (response cos(pi f T/2) cos(pi f T/4)); one estimate per turn, so content above "
                         "w/2 aliases",
-        "kalman": "bandwidth: the acceleration states are random walks of intensity accel_process_noise; the "
-                  "estimate lags the motion by about its group delay (first-order lag assumed for the "
-                  "prediction)",
         "strapdown": "averaging: the 1/rate_hz bins (sinc(f / rate_hz)); the fixed sensors themselves have no "
                      "band limit",
     }[method]
@@ -137,8 +141,18 @@ def _body_rate(method: str, floor: float, delay_s: float) -> Expectation:
     return Expectation(None, why)
 
 
+def _demod_trend() -> bool:
+    """Whether the sweep's demod fits the trend terms (tau cos, tau sin, tau)."""
+    est = SWEEP_METHODS["demod"][0].make(RigInfo())
+    return bool(getattr(est, "trend", False))
+
+
 def _drift(method: str, floor: float, delay_s: float, duration_s: float) -> Expectation:
     if method == "demod":
+        if _demod_trend():
+            return Expectation(None, "the fit's trend terms include a DC ramp (tau), which takes a linear drift "
+                                     "whole; without them a ramp d t would project onto the sine term, -2 d / w on "
+                                     "one disc, d / w per axis")
         return Expectation(_excess(floor) * W, "a ramp d t projects onto the sine term over whole turns: "
                            "-2 d / w on one disc, d / w per axis after the average; not flagged")
     if method == "quarter-turn":
@@ -154,9 +168,10 @@ def _drift(method: str, floor: float, delay_s: float, duration_s: float) -> Expe
 
 
 def _noise(method: str, floor: float, delay_s: float) -> Expectation:
-    return Expectation(None, "linear in the readings with data-independent gains: error / sqrt(CRB) stays "
-                             "constant (kalman's fixed gains give a constant efficiency below 1); only "
-                             "noise peaks reaching the saturation margin end it (SATURATED)")
+    return Expectation(None, "linear in the readings with gains that do not depend on the data: error / "
+                             "sqrt(CRB) stays constant over the sweep (for kalman too: its gains are fixed by its "
+                             "tuning, not by the noise it sees); only noise peaks reaching the saturation "
+                             "margin would end it (SATURATED)")
 
 
 def _saturation(method: str, floor: float, delay_s: float) -> Expectation:

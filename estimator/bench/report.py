@@ -98,6 +98,9 @@ def checks_section(points: list[Point]) -> list[str]:
              "no NaN, an invalid one has NaN, every NaN carries a reason, times are finite; and no run raised.", ""]
     if not crashes and not broken:
         lines.append("No crash and no breach.")
+    lines += ["", "The same checks run on a shorter sweep in `tests/test_stability_sweep.py`; the kalman "
+              "covariance staying symmetric positive definite over 10^6 steps is "
+              "`tests/test_estimator_kalman.py`."]
     for p in crashes:
         lines.append(f"- crash: {p.method} at {p.condition} = {_v(p.value)}: `{p.crash}`")
     for p in broken:
@@ -105,21 +108,31 @@ def checks_section(points: list[Point]) -> list[str]:
     return lines + [""]
 
 
-STOPPED_DISCS = """## A stopped disc
-
-Each body axis is seen by two discs (X by the discs about Z and Y, Y by Z and X, Z by Y and X), so:
-
-- one disc stopped (or below `min_rate_rad_s`): every axis is still seen by one disc. The estimates
-  stay **valid**; the two axes that lost a disc come from the other one alone (variance doubled,
-  no bias), and `reason` carries `DISC_STOPPED` to say a disc was left out. The sweep "rate of the
-  disc about Z" shows it: below 10 rad/s the error of X and Y grows by sqrt(2), the estimates stay valid.
-- two discs stopped: the axis only those two see is unobservable: it is NaN, the estimate is
-  **invalid** (`valid` = False) with `DISC_STOPPED`, and the other two axes (seen by the spinning
-  disc) keep their values.
-- all three stopped: every axis NaN, invalid, `DISC_STOPPED`.
-
-`tests/test_stability_graceful.py` checks these cases for every method.
-"""
+def stopped_section(points: list[Point]) -> list[str]:
+    """What a stopped disc does, with the sweep's own numbers for the disc about Z at 0 rad/s."""
+    lines = ["## A stopped disc", "",
+             "Each body axis is seen by two discs (X by the discs about Z and Y, Y by Z and X, Z by Y and X). "
+             "What is valid then:", "",
+             "- one disc stopped (or below `min_rate_rad_s`): every axis is still seen by one disc, so the "
+             "estimates stay **valid**; the two axes that lost a disc come from the other disc alone (their "
+             "variance doubles, no bias) and `reason` carries `DISC_STOPPED` to say a disc was left out;",
+             "- two discs stopped: the axis only those two see is unobservable: NaN, the estimate **invalid** "
+             "(`valid` = False) with `DISC_STOPPED`; the two axes the spinning disc sees keep their values;",
+             "- all three stopped: demod and kalman give every estimate NaN, invalid, `DISC_STOPPED`; "
+             "quarter-turn gives no row at all while no disc completes a turn (silence rather than a flag; "
+             "kept as an expected failure in the tests).", "",
+             "The disc about Z stopped, against all three at 100 rad/s (sweep above; RMS error per axis, m/s^2):", "",
+             "| method | X at 100 | X at 0 | Y at 100 | Y at 0 | Z at 100 | Z at 0 | valid at 0 |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for method in SWEEP_METHODS:
+        run = {p.value: p for p in points if p.condition == "disc_z_rate" and p.method == method}
+        if 100.0 not in run or 0.0 not in run or not run[0.0].rms_error_axes_m_s2:
+            continue
+        a, b = run[100.0].rms_error_axes_m_s2, run[0.0].rms_error_axes_m_s2
+        lines.append(f"| {method} | {_v(a[0])} | {_v(b[0])} | {_v(a[1])} | {_v(b[1])} | {_v(a[2])} | {_v(b[2])} | "
+                     f"{run[0.0].valid_fraction:.0%} |")
+    lines += ["", "`tests/test_stability_graceful.py` checks one, two and three stopped discs for every method.", ""]
+    return lines
 
 
 def stability_markdown(points: list[Point], bounds: list[Boundary], delays: dict, charts: dict[str, Path],
@@ -155,5 +168,5 @@ def stability_markdown(points: list[Point], bounds: list[Boundary], delays: dict
     for cond in conds:
         lines += condition_section(cond, [b for b in bounds if b.condition == cond.name], charts[cond.name], doc,
                                    delays, duration_s)
-    lines += [STOPPED_DISCS, *checks_section(points)]
+    lines += [*stopped_section(points), *checks_section(points)]
     return "\n".join(lines)
