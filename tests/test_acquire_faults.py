@@ -153,6 +153,18 @@ def test_spin_up_timeout_stops_the_discs_and_writes_nothing_over(tmp_path, capsy
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mock.json", "run.h5", "slow.toml"]
 
 
+def test_a_speed_the_rig_refuses_is_one_line_and_writes_nothing(tmp_path, capsys):
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=ODR_HZ))  # max 200 rad/s
+    out = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "pty") as mock:
+        rc = main(["acquire", "--port", mock.url, "--speeds", "100,250,100", "--duration", "5", "-o", str(out),
+                   "--quiet"])
+        _, summary, _ = mock.stop()
+    assert rc == 2
+    _one_error_line(capsys.readouterr().err, "250", "200")
+    assert not out.exists() and summary["discs_stopped"]
+
+
 def test_user_mistakes_are_one_line_and_exit_2(tmp_path, capsys):
     existing = tmp_path / "run.h5"
     existing.write_bytes(b"keep me")

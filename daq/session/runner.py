@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from drivers import Rig, open_rig
+from drivers.protocol import Fault, State
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
 
@@ -76,6 +77,12 @@ def check_writable(path: Path, option: str, overwrite: bool) -> None:
         raise SessionError(f"{option} {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise SessionError(f"{option} {path}: cannot write in folder {folder}")
+
+
+def watchdog_tripped(rig: Rig | None) -> bool:
+    """The rig's latest STATUS says its watchdog stopped it (no host frame for 500 ms)."""
+    st = rig.last_status if rig is not None else None
+    return st is not None and st.state == State.FAULT and bool(st.fault_flags & Fault.WATCHDOG)
 
 
 def _rates(values) -> list[float]:
@@ -149,10 +156,14 @@ class Session:
         self._rig = rig
         try:
             status, reason = self._record_with_reconnects()
-        except SpinUpTimeout:
+        except UserError as exc:  # a spin-up timeout, a refused command: nothing worth keeping yet?
             self._close_rig()
             self.display.close()
-            rec.discard()
+            if self.book.recorded_s == 0:
+                rec.discard()
+            else:
+                rec.event("error", self.book.last_t_s, message=str(exc))
+                rec.close()
             raise
         except BaseException as exc:
             rec.event("error", self.book.last_t_s, message=f"{type(exc).__name__}: {exc}")
@@ -195,29 +206,35 @@ class Session:
 
     # --- streams and reconnection ---------------------------------------------------------
     def _record_with_reconnects(self) -> tuple[str, str]:
+        """Streams until one ends the session; with --reconnect-s, a lost link (or a watchdog
+        stop: the host stalled) is followed by a new link and a new stream."""
         while True:
             try:
-                return self._stream(self._rig)
+                status, reason = self._stream(self._rig)
+                if not (status == "rig_fault" and self.s.reconnect_s > 0 and watchdog_tripped(self._rig)):
+                    return status, reason
+                cause, ended = reason, "rig_fault"
             except LinkError as exc:
-                lost_at = time.monotonic()
-                self._recorder.event("link_lost", self.book.last_t_s, message=str(exc))
+                cause, ended = str(exc), "link_lost"
+                self._recorder.event("link_lost", self.book.last_t_s, message=cause)
                 self.display.message(f"link lost: {exc}")
-                self._close_rig()
-                if self.s.reconnect_s <= 0:
-                    return "link_lost", str(exc)
+            lost_at = time.monotonic()
+            self._close_rig()
+            if self.s.reconnect_s <= 0:
+                return ended, cause
+            if self.stop.requested:
+                return "interrupted", f"{self.stop.signal_name} while the link was lost"
+            rig, why = self._reconnect(lost_at + self.s.reconnect_s)
+            if rig is None:
                 if self.stop.requested:
-                    return "interrupted", f"{self.stop.signal_name} while the link was lost"
-                rig, why = self._reconnect(lost_at + self.s.reconnect_s)
-                if rig is None:
-                    if self.stop.requested:
-                        return "interrupted", f"{self.stop.signal_name} while reconnecting"
-                    return "link_lost", f"{exc}; no reconnection within {self.s.reconnect_s:g} s ({why})"
-                self._rig = rig
-                self.book.new_stream()
-                self._recorder.new_segment()
-                self._recorder.event("reconnect", math.nan, after_s=time.monotonic() - lost_at,
-                                     segment=self.book.segment)
-                self.display.message(f"reconnected after {time.monotonic() - lost_at:.1f} s")
+                    return "interrupted", f"{self.stop.signal_name} while reconnecting"
+                return ended, f"{cause}; no reconnection within {self.s.reconnect_s:g} s ({why})"
+            self._rig = rig
+            self.book.new_stream()
+            self._recorder.new_segment()
+            self._recorder.event("reconnect", math.nan, after_s=time.monotonic() - lost_at,
+                                 segment=self.book.segment)
+            self.display.message(f"reconnected after {time.monotonic() - lost_at:.1f} s")
 
     def _reconnect(self, deadline: float) -> tuple[Rig | None, str]:
         """A new rig on the same link, identified and the same as before; (None, why) at the deadline."""
@@ -250,9 +267,7 @@ class Session:
         the rig ends the stream. Raises LinkError if the link is lost, SpinUpTimeout."""
         rec, book = self._recorder, self.book
         self._phase = "spin-up"
-        rig.set_speeds(self._speeds)
-        rec.event("speed_command", book.last_t_s, rates_rad_s=_rates(self._speeds), reason="start")
-        rig.start_stream()
+        self._start_stream(rig)
         rec.event("stream_start", book.last_t_s, segment=book.segment)
         ending: tuple[str, str] | None = None
         try:
@@ -276,6 +291,22 @@ class Session:
         st = rig.last_status
         return "rig_fault", (f"the rig ended the stream: {st.state.name} {st.reason}".strip() if st
                              else "the rig ended the stream")
+
+    def _start_stream(self, rig: Rig) -> None:
+        """Speeds, then START_STREAM. A watchdog stop before the stream (the host stalled for
+        half a second after identifying) is cleared by identifying again, once."""
+        for attempt in (1, 2):
+            try:
+                rig.set_speeds(self._speeds)
+                self._recorder.event("speed_command", self.book.last_t_s, rates_rad_s=_rates(self._speeds),
+                                     reason="start")
+                rig.start_stream()
+                return
+            except RigRefused:
+                if attempt == 2 or not watchdog_tripped(rig):
+                    raise
+                self._forward_driver_events(rig)
+                rig.identify()  # HELLO clears the latched fault
 
     def _take(self, batch: SampleBatch) -> None:
         rec = self._recorder
@@ -308,6 +339,8 @@ class Session:
                                      reason="reversal")
         elif book.spin_up_s > s.spin_up_timeout_s:
             rates = ", ".join(f"{r:.1f}" for r in (self._last_rates or ()))
+            if book.recorded_s > 0:  # after a reconnection: keep what was recorded, end the run
+                return "rig_fault", f"not at speed {s.spin_up_timeout_s:g} s after reconnecting (at {rates} rad/s)"
             raise SpinUpTimeout(
                 f"spin-up timeout: the discs were not within {s.tolerance:.0%} of "
                 f"({', '.join(f'{r:g}' for r in self._speeds)}) rad/s after {s.spin_up_timeout_s:g} s "

@@ -1,0 +1,158 @@
+"""The session's recovery logic against a scripted rig double (no link): a watchdog stop before
+the stream, a watchdog stop or a lost link mid-run with and without --reconnect-s, a spin-up
+that fails after a reconnection, reconnection attempts that run out."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from daq.layout import LogReader
+from daq.session import Session, StopRequest
+from daq.session import runner
+from daq.session.display import StatusDisplay
+from daq.session.options import SessionSettings
+from drivers.protocol import Fault, State, Status
+from rigcore.batch import SampleBatch
+from rigcore.errors import LinkError, RigRefused
+from rigcore.riginfo import RigInfo
+
+ODR_HZ = 1000.0
+BATCH = 50
+SPEEDS = (100.0, -100.0, 100.0)
+
+
+class FakeRig:
+    """Rows at ODR_HZ of device time, `BATCH` per batch, discs at whatever was commanded.
+    `plan` says what goes wrong: 'refuse_once' (the first SET_SPEED finds the watchdog tripped),
+    ('watchdog', rows) / ('lost', rows) (after that many rows), ('slow', rate) (discs stuck)."""
+
+    def __init__(self, plan=None, first_seq: int = 0) -> None:
+        self.plan = plan
+        self.info = RigInfo(odr_hz=ODR_HZ)
+        self.last_status = None
+        self.identified = 0
+        self.commands: list = []
+        self.closed = False
+        self._seq = first_seq
+        self._streaming = False
+        self._rates = np.zeros(3)
+
+    def identify(self) -> RigInfo:
+        self.identified += 1
+        self.last_status = Status(State.IDLE, 0, (0.0, 0.0, 0.0), "")
+        return self.info
+
+    def set_speeds(self, rates) -> None:
+        if self.plan == "refuse_once" and self.identified == 1:
+            self.last_status = Status(State.FAULT, int(Fault.WATCHDOG), (0.0, 0.0, 0.0), "watchdog")
+            raise RigRefused("rig refused SET_SPEED: in FAULT (watchdog): send HELLO first")
+        self.commands.append(tuple(rates))
+        self._rates = np.array(rates, dtype=float)
+
+    def start_stream(self) -> None:
+        self._streaming = True
+
+    def stop_stream(self) -> None:
+        self._streaming = False
+
+    def batches(self):
+        sent = 0
+        while self._streaming:
+            kind, limit = self.plan if isinstance(self.plan, tuple) else (None, None)
+            if kind in ("watchdog", "lost") and sent >= limit:
+                if kind == "lost":
+                    raise LinkError("fake: link lost")
+                self.last_status = Status(State.FAULT, int(Fault.WATCHDOG), (0.0, 0.0, 0.0), "watchdog")
+                return
+            seq = np.arange(self._seq, self._seq + BATCH)
+            rate = np.full((BATCH, 3), limit) if kind == "slow" else np.tile(self._rates, (BATCH, 1))
+            z = np.zeros((BATCH, 3))
+            yield SampleBatch(seq / ODR_HZ, z, z.copy(), rate, seq)
+            self._seq += BATCH
+            sent += BATCH
+        yield from ()
+
+    def take_events(self) -> list:
+        return []
+
+    @property
+    def stats(self):
+        return type("Stats", (), {"link": {}})()
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def _run(tmp_path, monkeypatch, rigs: list, **settings):
+    """A session over the rig doubles in `rigs` (one per open); returns (outcome, log path, opens)."""
+    opened = []
+
+    def fake_open(spec, **kw):
+        if not rigs:
+            raise LinkError(f"{spec}: cannot open: gone")
+        opened.append(rigs.pop(0))
+        return opened[-1]
+
+    monkeypatch.setattr(runner, "open_rig", fake_open)
+    monkeypatch.setattr(runner, "RECONNECT_FIRST_DELAY_S", 0.01)
+    out = tmp_path / "run.h5"
+    s = SessionSettings(link="fake", speeds_rad_s=SPEEDS, duration_s=settings.pop("duration_s", 1.0),
+                        output=out, **settings)
+    outcome = Session(s, display=StatusDisplay(s.duration_s, "off"), stop=StopRequest()).run()
+    return outcome, out, opened
+
+
+def test_a_watchdog_stop_before_the_stream_is_cleared_by_identifying_again(tmp_path, monkeypatch):
+    outcome, out, (rig,) = _run(tmp_path, monkeypatch, [FakeRig("refuse_once")])
+    assert outcome.status == "completed" and outcome.exit_code == 0
+    assert rig.identified == 2 and rig.commands == [SPEEDS] and rig.closed
+    with LogReader(out) as log:
+        assert log.complete and log.n_samples >= ODR_HZ
+
+
+def test_a_watchdog_stop_mid_run_ends_it_without_reconnection(tmp_path, monkeypatch):
+    outcome, out, _ = _run(tmp_path, monkeypatch, [FakeRig(("watchdog", 300))])
+    assert outcome.status == "rig_fault" and outcome.exit_code == 1 and "FAULT" in outcome.reason
+    with LogReader(out) as log:
+        assert log.complete and log.n_samples == 300
+
+
+@pytest.mark.parametrize("failure", ["watchdog", "lost"])
+def test_reconnection_after_a_watchdog_stop_or_a_lost_link(failure, tmp_path, monkeypatch):
+    first, second = FakeRig((failure, 600)), FakeRig(first_seq=800)
+    outcome, out, opened = _run(tmp_path, monkeypatch, [first, second], reconnect_s=5.0)
+    assert opened == [first, second] and first.closed and second.closed
+    assert outcome.status == "completed"
+    with LogReader(out) as log:
+        seg = log.segments()
+        assert log.n_samples == 600 + int(np.sum(seg == 1)) and set(seg) == {0, 1}
+        k = [e["kind"] for e in log.events()]
+        assert k.count("reconnect") == 1 and k.count("stream_start") == 2
+        assert ("link_lost" in k) == (failure == "lost")
+        # recorded time: 0.599 s before the stop (at speed from the first row), the rest after it
+        t, seq = log.column("samples/t"), log.column("samples/seq")
+        second_span = t[seg == 1][-1] - t[seg == 1][0]
+        assert 0.599 + second_span == pytest.approx(outcome.recorded_s) and outcome.recorded_s >= 1.0
+        assert seq[seg == 1][0] == 800
+
+
+def test_reconnection_attempts_run_out(tmp_path, monkeypatch):
+    outcome, out, opened = _run(tmp_path, monkeypatch, [FakeRig(("lost", 200))], reconnect_s=0.3)
+    assert outcome.status == "link_lost" and outcome.exit_code == 1
+    assert "no reconnection within 0.3 s" in outcome.reason and "gone" in outcome.reason
+    with LogReader(out) as log:
+        assert log.complete and log.n_samples == 200
+
+
+def test_spin_up_failing_after_a_reconnection_keeps_the_recording(tmp_path, monkeypatch):
+    rigs = [FakeRig(("lost", 500)), FakeRig(("slow", 50.0), first_seq=600)]
+    outcome, out, _ = _run(tmp_path, monkeypatch, rigs, reconnect_s=5.0, spin_up_timeout_s=0.2)
+    assert outcome.status == "rig_fault" and "not at speed" in outcome.reason
+    with LogReader(out) as log:
+        assert log.complete and np.sum(log.segments() == 0) == 500
+
+
+def test_spin_up_timeout_before_any_recording_writes_nothing(tmp_path, monkeypatch):
+    with pytest.raises(runner.SpinUpTimeout, match="spin-up timeout"):
+        _run(tmp_path, monkeypatch, [FakeRig(("slow", 50.0))], spin_up_timeout_s=0.2)
+    assert not (tmp_path / "run.h5").exists()
