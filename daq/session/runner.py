@@ -103,6 +103,9 @@ class Session:
         self._next_reversal_s = settings.reversal_period_s or math.inf
         self._can_log: CanFrameLog | None = None
         self._recorder: Recorder | None = None
+        self._rig: Rig | None = None
+        self._info = None
+        """What the rig said in the first identify(): a reconnection must find the same rig."""
         self._t0 = time.monotonic()
         self._last_samples = 0
         self._last_tick = self._t0
