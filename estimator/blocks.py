@@ -10,6 +10,7 @@ import math
 import numba
 import numpy as np
 
+from .flags import Invalid
 from .trig import sincos
 
 TWO_PI = 2.0 * math.pi
@@ -163,54 +164,146 @@ def accumulate(t, seq, angle, accel, abs0, block, sat_level, max_gap_s, h2, sf, 
 
 
 class BlockHistory:
-    """Completed blocks (their sums, times, features), the latest `keep_s` seconds and one more."""
+    """Completed blocks (their sums, times, features), the latest `keep_s` seconds and two more.
+
+    Arrays are views into buffers that grow by doubling and are compacted when half unused, so
+    appending costs O(new blocks), not O(history).
+    """
+
+    _FIELDS = ("t", "n", "gap", "psi", "phi", "satc", "gapc", "terms", "anchor")
 
     def __init__(self, keep_s: float, nbase: int, nterm: int):
         self.keep_s = keep_s
         self.b0 = 0
         """Block number (since the stream start) of row 0 of the arrays."""
-        self.t = np.empty((0, 3))
-        self.n = np.empty(0, np.int64)
-        self.gap = np.empty((0, 2), np.int64)
-        self.psi = np.empty((0, 3))
-        self.phi = np.empty((0, 3))
-        self.satc = np.empty((0, 3), np.int64)
-        """Running count of saturated readings (since the stream start) up to each block."""
-        self.gapc = np.empty(0, np.int64)
-        """Running count of gaps after each block's first row, up to each block."""
-        self.terms = np.empty((0, 3, nterm))
-        self.anchor = np.empty(0)
+        self._buf = {"t": np.empty((16, 3)), "n": np.empty(16, np.int64), "gap": np.empty((16, 2), np.int64),
+                     "psi": np.empty((16, 3)), "phi": np.empty((16, 3)), "satc": np.empty((16, 3), np.int64),
+                     "gapc": np.empty(16, np.int64), "terms": np.empty((16, 3, nterm)), "anchor": np.empty(16)}
+        self._lo = 0
+        self._hi = 0
+        self._views()
+
+    def _views(self) -> None:
+        for name in self._FIELDS:
+            setattr(self, name, self._buf[name][self._lo:self._hi])
 
     def __len__(self) -> int:
-        return len(self.n)
+        return self._hi - self._lo
 
     @property
     def at_stream_start(self) -> bool:
         return self.b0 == 0
 
     def append(self, t, n, gap, psi, phi, sat, terms, anchor) -> None:
-        last_sat = self.satc[-1] if len(self.satc) else np.zeros(3, np.int64)
-        last_gap = self.gapc[-1] if len(self.gapc) else 0
-        self.t = np.concatenate([self.t, t])
-        self.n = np.concatenate([self.n, n])
-        self.gap = np.concatenate([self.gap, gap])
-        self.psi = np.concatenate([self.psi, psi])
-        self.phi = np.concatenate([self.phi, phi])
-        self.satc = np.concatenate([self.satc, last_sat + np.cumsum(sat, axis=0)])
-        self.gapc = np.concatenate([self.gapc, last_gap + np.cumsum(gap[:, 0])])
-        self.terms = np.concatenate([self.terms, terms])
-        self.anchor = np.concatenate([self.anchor, anchor])
+        """Add completed blocks; `sat` are their saturated-reading counts (kept as running counts)."""
+        k = len(n)
+        last_sat = self.satc[-1] if len(self) else np.zeros(3, np.int64)
+        last_gap = self.gapc[-1] if len(self) else 0
+        size = len(self)
+        cap = len(self._buf["n"])
+        if self._hi + k > cap:
+            new_cap = max(2 * (size + k), 16)
+            for name, old in self._buf.items():
+                grown = np.empty((new_cap,) + old.shape[1:], old.dtype)
+                grown[:size] = old[self._lo:self._hi]
+                self._buf[name] = grown
+            self._lo, self._hi = 0, size
+        lo, hi = self._hi, self._hi + k
+        b = self._buf
+        b["t"][lo:hi] = t
+        b["n"][lo:hi] = n
+        b["gap"][lo:hi] = gap
+        b["psi"][lo:hi] = psi
+        b["phi"][lo:hi] = phi
+        b["satc"][lo:hi] = last_sat + np.cumsum(sat, axis=0)
+        b["gapc"][lo:hi] = last_gap + np.cumsum(gap[:, 0])
+        b["terms"][lo:hi] = terms
+        b["anchor"][lo:hi] = anchor
+        self._hi = hi
+        self._views()
 
     def trim(self) -> None:
         """Keep the blocks that end within keep_s of the newest, plus two before them."""
-        if not len(self.n):
+        if not len(self):
             return
         k = int(np.searchsorted(self.t[:, 2], self.t[-1, 2] - self.keep_s, side="left")) - 2
         if k <= 0:
             return
         self.b0 += k
-        for name in ("t", "n", "gap", "psi", "phi", "satc", "gapc", "terms", "anchor"):
-            setattr(self, name, getattr(self, name)[k:].copy())
+        self._lo += k
+        if self._lo > len(self._buf["n"]) // 2:
+            size = len(self)
+            for name, old in self._buf.items():
+                old[:size] = old[self._lo:self._hi].copy()
+            self._lo, self._hi = 0, size
+        self._views()
+
+
+_TOO_FEW = np.uint32(Invalid.TOO_FEW_SAMPLES)
+_STOPPED = np.uint32(Invalid.DISC_STOPPED)
+_REVERSING = np.uint32(Invalid.REVERSING)
+_NOT_AT_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
+_GAP = np.uint32(Invalid.GAP)
+_SATURATED = np.uint32(Invalid.SATURATED)
+
+
+@numba.njit(cache=True)
+def _count(a, d, hi, x, strict):
+    """Number of leading entries of a[0..hi-1, d] (non-decreasing) that are <= x (< x if strict)."""
+    lo = 0
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid, d] < x or (not strict and a[mid, d] == x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def _windows(t, psi, phi, satc, gap_all, gap_first, be, young_stream, turns, max_window_s, min_rate, tol, slack,
+             bs_out, flags_out, rate_out):
+    nb = t.shape[0]
+    for m in range(be.shape[0]):
+        e = be[m]
+        te = t[e, 2]
+        j = _count(t, 1, nb, te - max_window_s, True)  # first block starting at or after the limit
+        young = young_stream and te - t[0, 1] < max_window_s
+        for d in range(3):
+            target = psi[e, d] - TWO_PI * turns
+            c = _count(psi, d, nb, target, False) - 1
+            found = c >= max(j - 1, 0) and c < e
+            f = np.uint32(0)
+            if found and c + 1 < e and psi[c + 1, d] - target < target - psi[c, d]:
+                c += 1
+            if not found:
+                slow = psi[e, d] - psi[0, d] < min_rate * (te - t[0, 1])
+                f = _TOO_FEW if young and not slow else _STOPPED
+                c = 0
+            elif e - c < 2:
+                f = _TOO_FEW
+            w = np.nan
+            if f == 0:
+                net = phi[e, d] - phi[c, d]
+                w = net / (te - t[c, 2])
+                if psi[e, d] - psi[c, d] - abs(net) > slack:
+                    f |= _REVERSING
+                if not (abs(w) >= min_rate):
+                    f |= _STOPPED
+                mid = _count(psi, d, nb, 0.5 * (psi[c, d] + psi[e, d]), True)
+                mid = min(max(mid, c + 1), max(e - 1, c + 1))
+                w1 = (phi[mid, d] - phi[c, d]) / (t[mid, 2] - t[c, 2])
+                w2 = (phi[e, d] - phi[mid, d]) / (te - t[mid, 2]) if e > mid else w1
+                if abs(w1 - w2) > tol * abs(w):
+                    f |= _NOT_AT_SPEED
+                bs = min(c + 1, e)
+                if gap_all[e] - gap_all[c] - gap_first[bs] > 0:
+                    f |= _GAP
+                if satc[e, d] - satc[c, d] > 0:
+                    f |= _SATURATED
+            bs_out[m, d] = min(c + 1, e)
+            flags_out[m, d] = f
+            rate_out[m, d] = w if f == 0 else np.nan
 
 
 def turn_windows(bh: BlockHistory, be: np.ndarray, turns: int, max_window_s: float, min_rate_rad_s: float,
@@ -221,49 +314,13 @@ def turn_windows(bh: BlockHistory, be: np.ndarray, turns: int, max_window_s: flo
     the window from the encoder angles, NaN where flagged). The window starts after block c = bs
     - 1; it is not searched back further than max_window_s.
     """
-    from .flags import Invalid, bit
-
     m = len(be)
-    bs_all = np.zeros((m, 3), np.int64)
+    bs = np.zeros((m, 3), np.int64)
     flags = np.zeros((m, 3), np.uint32)
     rate = np.full((m, 3), np.nan)
-    if m == 0:
-        return bs_all, flags, rate
-    t_last = bh.t[:, 2]
-    te = t_last[be]
-    j = np.searchsorted(bh.t[:, 1], te - max_window_s, side="left")
-    young = bh.at_stream_start & (te - bh.t[0, 1] < max_window_s)
-    gap_all = bh.gapc + np.cumsum(bh.gap[:, 1])
-    for d in range(3):
-        psi, phi = bh.psi[:, d], bh.phi[:, d]
-        target = psi[be] - TWO_PI * turns
-        k = np.searchsorted(psi, target, side="right")  # blocks ending at or before the target
-        c = k - 1
-        found = (c >= np.maximum(j - 1, 0)) & (c < be)
-        nearer = found & (c + 1 < be) & (psi[np.minimum(c + 1, be)] - target < target - psi[np.maximum(c, 0)])
-        c = np.where(nearer, c + 1, c)
-        c = np.where(found, c, 0)
-        slow = psi[be] - psi[0] < min_rate_rad_s * (te - bh.t[0, 1])
-        f = np.where(found, 0, np.where(young & ~slow, Invalid.TOO_FEW_SAMPLES, Invalid.DISC_STOPPED)).astype(
-            np.uint32)
-        short = found & (be - c < 2)
-        f[short] |= bit(Invalid.TOO_FEW_SAMPLES)
-        ok = found & ~short
-        span = np.where(ok, te - t_last[c], 1.0)
-        net = phi[be] - phi[c]
-        w = np.where(ok, net / span, np.nan)
-        f[ok & (psi[be] - psi[c] - np.abs(net) > reversal_slack_rad)] |= bit(Invalid.REVERSING)
-        f[ok & ~(np.abs(w) >= min_rate_rad_s)] |= bit(Invalid.DISC_STOPPED)
-        mid = np.searchsorted(psi, 0.5 * (psi[c] + psi[be]), side="left")
-        mid = np.clip(mid, c + 1, np.maximum(be - 1, c + 1))
-        w1 = (phi[mid] - phi[c]) / np.where(ok, t_last[mid] - t_last[c], 1.0)
-        w2 = (phi[be] - phi[mid]) / np.where(ok & (be > mid), te - t_last[mid], 1.0)
-        f[ok & (np.abs(w1 - w2) > rate_tolerance * np.abs(w))] |= bit(Invalid.NOT_AT_SPEED)
-        bs = np.minimum(c + 1, be)
-        inside_gaps = gap_all[be] - gap_all[c] - bh.gap[bs, 1]
-        f[ok & (inside_gaps > 0)] |= bit(Invalid.GAP)
-        f[ok & (bh.satc[be, d] - bh.satc[c, d] > 0)] |= bit(Invalid.SATURATED)
-        flags[:, d] = f
-        bs_all[:, d] = bs
-        rate[:, d] = np.where(f == 0, w, np.nan)
-    return bs_all, flags, rate
+    if m:
+        gap_first = np.ascontiguousarray(bh.gap[:, 1])
+        _windows(bh.t, bh.psi, bh.phi, bh.satc, bh.gapc + np.cumsum(gap_first), gap_first,
+                 np.ascontiguousarray(be, np.int64), bh.at_stream_start, turns, max_window_s, min_rate_rad_s,
+                 rate_tolerance, reversal_slack_rad, bs, flags, rate)
+    return bs, flags, rate

@@ -24,16 +24,20 @@ FINE_ROWS = {"fixed": 8, "quarter-turn": 1}
 
 @dataclass(frozen=True)
 class BenchPlan:
+    """What a benchmark run covers: the configurations and how many timed passes each gets."""
+
     quick: bool
     repeats: int
     configs: list[Config]
 
 
 def plan(quick: bool) -> BenchPlan:
+    """The full grid (five timed passes) or the quick one (three)."""
     return BenchPlan(quick, 3 if quick else 5, bench_configs(quick))
 
 
 def sampling_key(run: SimRun) -> str:
+    """Which step scene a run's latency comes from: the one with the same sampling."""
     return "quarter-turn" if run.scene.rig.quarter_turn else "fixed"
 
 
@@ -48,6 +52,7 @@ def latency(cfg: Config, step: SimRun) -> tuple[float, float]:
 
 
 def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: int, machine: dict) -> dict:
+    """One results.json record: cfg on one scene, with the latency measured on its step scene."""
     out = run_config(cfg, run)
     speed = throughput_samples_per_s(cfg, run, repeats)
     err, valid_fraction = scored(out.estimates, run)

@@ -2,6 +2,7 @@
 the time each estimate became available (the last sample fed before the update that returned it)."""
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -29,18 +30,7 @@ def _batches(cfg: Config, run: SimRun):
 
 def run_config(cfg: Config, run: SimRun, *, chunk_rows: int = CHUNK_ROWS) -> Output:
     """All estimates of one pass over the run, fed in chunks of chunk_rows."""
-    batch = _batches(cfg, run)
-    est = cfg.make(run.rig)
-    parts, avail = [], []
-    for i in range(0, len(batch), chunk_rows):
-        part = batch.slice(i, i + chunk_rows)
-        e = est.update(part)
-        parts.append(e)
-        avail.append(np.full(len(e), part.t_s[-1]))
-    e = est.finish()
-    parts.append(e)
-    avail.append(np.full(len(e), np.inf))
-    return Output(Estimates.concat(parts), np.concatenate(avail) if avail else np.empty(0))
+    return run_scheduled(cfg, run, [(-math.inf, chunk_rows)])
 
 
 def run_scheduled(cfg: Config, run: SimRun, schedule: list[tuple[float, int]]) -> Output:
