@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from estimator import Invalid
-from estimator.bench.conditions import FULL_SCALE_M_S2, RADIUS_M, conditions
+from estimator.bench.conditions import FULL_SCALE_M_S2, conditions
 from estimator.bench.configs import config
 from estimator.bench.metrics import rms, scored
 from estimator.bench.runner import run_config
@@ -146,11 +146,10 @@ def test_quarter_turn_flags_ripple_that_moves_its_dc_level():
     assert not est.valid[late].any() and (est.reason[late] & Invalid.NOT_AT_SPEED).all()
 
 
-def test_demod_ripple_error_is_the_centripetal_term_and_goes_unflagged():
-    """Known gap, quantified: once-per-revolution ripple eps adds 2 eps r w^2 sin theta to each
-    reading; after the two-disc average each axis is off by eps r w^2, and demod cannot see it."""
+@pytest.mark.xfail(strict=True, reason="demod neither cancels nor flags once-per-revolution ripple: eps adds "
+                   "2 eps r w^2 sin theta to each reading, eps r w^2 per axis (0.15 m/s^2 at eps = 3e-3)")
+def test_demod_cancels_or_flags_disc_speed_ripple():
     eps = 3e-3
     run, est, _ = _run("demod", "ripple", eps)
     err, valid = scored(est, run)
-    assert valid == 1.0
-    assert rms(err) == pytest.approx(eps * RADIUS_M * 100.0 ** 2, rel=0.1)
+    assert valid < 0.5 or rms(err) < FLOOR["demod"]

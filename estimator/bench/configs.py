@@ -57,7 +57,7 @@ def bench_configs(quick: bool = False) -> list[Config]:
     out = [config("quarter-turn")]
     out += [config("demod", window_turns=k, rate_hz=r) for k in windows for r in demod_rates]
     out += [config("demod", window_turns=4, rate_hz=100.0, harmonics_2w=True)]
-    out += [config("demod", window_turns=k, rate_hz=100.0, trend=False) for k in ((1,) if quick else (1, 4))]
+    out += [config("demod", window_turns=4, rate_hz=100.0, trend=False)] if not quick else []
     out += [kalman(qa, qb) for qa in qas for qb in qbs]
     if not quick:
         out += [kalman(0.05, 0.01, rate_hz=400.0)]

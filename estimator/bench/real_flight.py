@@ -26,8 +26,8 @@ def real_flight_configs(noise_var: float) -> list[tuple[Config, str]]:
     return [
         (config("quarter-turn"), "nearest samples to the quarter angles"),
         (config("demod", window_turns=1), ""),
-        (config("demod", window_turns=1, trend=False), "without the trend terms"),
         (config("demod"), "defaults"),
+        (config("demod", trend=False), "without the trend terms"),
         (config("demod", window_turns=16), ""),
         (config("kalman"), "defaults (noise_var_m2_s4 = 0.01)"),
         (config("kalman", noise_var_m2_s4=noise_var), "told the sensors' noise variance"),
