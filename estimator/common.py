@@ -12,7 +12,7 @@ from .params import param
 class ValidityParams:
     """When a disc's contribution counts as usable."""
 
-    min_rate_rad_s: float = param(10.0, "slowest |disc rate| (rad/s) at which a disc is used", gt=0)
+    min_rate_rad_s: float = param(10.0, "slowest absolute disc rate (rad/s) at which a disc is used", gt=0)
     rate_tolerance: float = param(
         0.02, "largest relative change of a disc's rate across a window for it to count as at speed", gt=0)
     saturation_fraction: float = param(
