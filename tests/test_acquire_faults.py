@@ -175,6 +175,8 @@ def test_user_mistakes_are_one_line_and_exit_2(tmp_path, capsys):
         (["--port", "/dev/no-such-port", "-o", str(tmp_path)], ["-o", "is a directory"]),
         (["--port", "/dev/no-such-port", "-o", str(tmp_path / "x.h5"), "--method", "nope"], ["--method", "nope"]),
         (["--port", "/dev/no-such-port", "-o", str(tmp_path / "x.h5"), "--bitrate", "500000"], ["--bitrate"]),
+        (["--can", "virtual:nobody-there", "-o", str(tmp_path / "x.h5"), "--can-log", str(tmp_path / "f.asc")],
+         ["no reply to HELLO"]),  # the frame log goes too
     ]
     for extra, words in cases:
         assert main(["acquire", "--speed", "100", "--duration", "1", *extra]) == 2, extra

@@ -40,3 +40,8 @@ class CanFrameLog:
             self._writer.stop()
         except (OSError, ValueError) as exc:
             self.failure = self.failure or str(exc)
+
+    def discard(self) -> None:
+        """Stop and remove the file (the session recorded nothing worth keeping)."""
+        self.stop()
+        self.path.unlink(missing_ok=True)

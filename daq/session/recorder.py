@@ -51,6 +51,7 @@ class Recorder:
             if self._estimators is not None:
                 self._estimators.close()
             raise
+        self._discarded = False
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick, name="log-flush", daemon=True)
         self._ticker.start()
@@ -113,7 +114,12 @@ class Recorder:
             with self._lock:
                 self._writer.close()
 
+    @property
+    def discarded(self) -> bool:
+        return self._discarded
+
     def discard(self) -> None:
         self._end_threads()
         with self._lock:
             self._writer.discard()
+        self._discarded = True

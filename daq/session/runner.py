@@ -142,8 +142,11 @@ class Session:
                 raise
             return self._run_recording(rig)
         finally:
-            if self._can_log is not None:
-                self._can_log.stop()
+            if self._can_log is not None:  # kept with the log, gone with it
+                if self._recorder is not None and not self._recorder.discarded:
+                    self._can_log.stop()
+                else:
+                    self._can_log.discard()
 
     def _open(self) -> Rig:
         kwargs = {}
