@@ -92,6 +92,9 @@ class DemodEstimator(Estimator):
                                self._part, out_sum, out_t, out_n, out_gap, out_psi, out_phi, out_sat)
         if self._rows == 0:
             self._grid.take(float(batch.t_s[0]), -math.inf)
+            # until a window is full, label estimates half a nominal window back, so t_s is monotonic
+            spin_rad_s = max(float(np.max(np.abs(batch.disc_rate_rad_s[0]))), p.min_rate_rad_s)
+            self._last_half_s = p.window_turns * math.pi / spin_rad_s
         self._rows += n
         if nb == 0:
             return Estimates.empty()

@@ -119,3 +119,17 @@ def test_reprocess_of_a_corrupt_file_is_exit_2(tmp_path):
     bad.write_bytes(b"not hdf5 at all" * 100)
     r = rig("reprocess", str(bad), "-o", str(tmp_path / "e.h5"))
     assert r.returncode == 2 and "bad.h5" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_reprocess_gives_each_method_only_its_own_parameters(tmp_path):
+    run = tmp_path / "run.h5"
+    assert main(["sim", str(SCENES / "paper-table1.toml"), "-o", str(run), "--duration", "3", "--quiet"]) == 0
+    est = tmp_path / "est.h5"
+    assert main(["reprocess", str(run), "--method", "quarter-turn", "--method", "demod",
+                 "--window-turns", "2", "--rate", "50", "-o", str(est), "--quiet"]) == 0
+    with h5py.File(est) as f:
+        t = f["estimates/demod/t"][()]
+        assert abs(len(t) - 50 * 3) <= 2  # --rate reached demod
+        assert np.all(np.diff(t) > 0)  # labels stay in time order, valid or not
+    r = rig("reprocess", str(run), "--method", "quarter-turn", "--window-turns", "2", "-o", str(tmp_path / "x.h5"))
+    assert r.returncode == 2 and "--window-turns" in r.stderr and not (tmp_path / "x.h5").exists()

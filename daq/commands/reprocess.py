@@ -10,7 +10,8 @@ from tqdm import tqdm
 
 from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
-from estimator import make_estimator, method_names
+from estimator import make_estimator, method_names, method_params
+from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
 
@@ -25,6 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"estimator, repeatable: {', '.join(method_names())} (default quarter-turn)")
     p.add_argument("--window-turns", type=int, metavar="K", help="window length in whole disc turns")
     p.add_argument("--rate", type=float, metavar="HZ", help="output rate of windowed methods")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="any estimator parameter (docs/estimators.md), repeatable; goes to the methods that have it")
     p.add_argument("-o", "--output", type=Path,
                    help="output file (one input) or existing directory (several); default RUN.est.h5 beside each input")
     p.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="inputs processed in parallel")
@@ -35,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _params(args: argparse.Namespace) -> dict:
-    params = {}
+    params = parse_assignments(args.param)
     if args.window_turns is not None:
         if args.window_turns < 1:
             raise UserError("--window-turns must be at least 1")
@@ -45,6 +48,20 @@ def _params(args: argparse.Namespace) -> dict:
             raise UserError("--rate must be positive")
         params["rate_hz"] = args.rate
     return params
+
+
+def _for_method(method: str, params: dict) -> dict:
+    """The parameters that `method` has (one option may serve several methods)."""
+    names = {p.name for p in method_params(method)}
+    return {k: v for k, v in params.items() if k in names}
+
+
+def _check_params(methods: list[str], params: dict) -> None:
+    known = {p.name for m in methods for p in method_params(m)}
+    for name in params:
+        if name not in known:
+            option = {"window_turns": "--window-turns", "rate_hz": "--rate"}.get(name, f"--param {name}")
+            raise UserError(f"{option}: not a parameter of {', '.join(methods)} (theirs: {', '.join(sorted(known))})")
 
 
 def _outputs(args: argparse.Namespace) -> list[Path]:
@@ -69,7 +86,8 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
         cal = load_for_rig(calibration, rig) if calibration is not None else None
         est_rig = calibrated_rig_info(rig, cal) if cal is not None else rig
-        estimators = {m: make_estimator(m, rig if m == "strapdown" else est_rig, **params) for m in methods}
+        estimators = {m: make_estimator(m, rig if m == "strapdown" else est_rig, **_for_method(m, params))
+                      for m in methods}
         attrs = {"input": str(src), "methods": methods, "parameters": params, "rig": rig.to_dict()}
         if cal is not None:
             attrs["calibration"] = calibration_json(cal)
@@ -103,6 +121,7 @@ def _job(item: tuple) -> tuple[Path, dict[str, int]]:
 def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys(args.method or ["quarter-turn"]))
     params = _params(args)
+    _check_params(methods, params)
     outputs = _outputs(args)
     for src, dst in zip(args.inputs, outputs):
         if not src.is_file():
