@@ -95,6 +95,7 @@ class DemodEstimator(Estimator):
             # until a window is full, label estimates half a nominal window back, so t_s is monotonic
             spin_rad_s = max(float(np.max(np.abs(batch.disc_rate_rad_s[0]))), p.min_rate_rad_s)
             self._last_half_s = p.window_turns * math.pi / spin_rad_s
+            self._rate.start(float(batch.t_s[0]))
         self._rows += n
         if nb == 0:
             return Estimates.empty()

@@ -5,6 +5,9 @@ One estimate per turn, at the mean time of the samples used.
 
 With eqs 12-14 (disc about Z reads A_x cos + A_y sin + DC): cos = (a(0) - a(pi)) / 2,
 sin = (a(pi/2) - a(3 pi/2)) / 2, whatever the spin direction (samples are identified by angle).
+The differences are taken at the samples' measured angles (a 2x2 solve that reduces to those
+half-differences at exact quarters), so a sample a little off its quarter (high-rate data, a
+calibrated encoder offset) does not leak one coefficient into the other.
 """
 from __future__ import annotations
 
@@ -63,9 +66,11 @@ def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
     vals[6] = turn[d, 2 + 5 * (nv - 1) + 2] - turn[d, 2 + 2]
     if nv == 4 and flag == 0:
         y = np.empty(4)
+        th = np.empty(4)
         sat = False
         for v in range(4):
             y[int(turn[d, 2 + 5 * v])] = turn[d, 2 + 5 * v + 1]
+            th[int(turn[d, 2 + 5 * v])] = turn[d, 2 + 5 * v + 3]
             sat = sat or turn[d, 2 + 5 * v + 4] > 0
         t0, t1, t2, t3 = turn[d, 4], turn[d, 9], turn[d, 14], turn[d, 19]
         p0, p1, p2, p3 = turn[d, 5], turn[d, 10], turn[d, 15], turn[d, 20]
@@ -79,11 +84,22 @@ def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
         elif abs(wa - wb) > tol * abs(w) or abs(wa * wa - wb * wb) > dc_tol:
             flag |= _SPEED
         if flag == 0:
+            # opposite-sample differences at the measured angles: y0 - y2 = c (cos th0 - cos th2)
+            # + s (sin th0 - sin th2), likewise y1 - y3; at exact quarters c = (y0 - y2) / 2 and
+            # s = (y1 - y3) / 2, the paper's half-differences
+            ca, sa = math.cos(th[0]) - math.cos(th[2]), math.sin(th[0]) - math.sin(th[2])
+            cb, sb = math.cos(th[1]) - math.cos(th[3]), math.sin(th[1]) - math.sin(th[3])
+            det = ca * sb - sa * cb
+            d02, d13 = y[0] - y[2], y[1] - y[3]
+            c = (d02 * sb - sa * d13) / det
+            sn = (ca * d13 - cb * d02) / det
+            csum = math.cos(th[0]) + math.cos(th[1]) + math.cos(th[2]) + math.cos(th[3])
+            ssum = math.sin(th[0]) + math.sin(th[1]) + math.sin(th[2]) + math.sin(th[3])
             h1 = 0.5 * (y[0] + y[2])
             h2 = 0.5 * (y[1] + y[3])
-            vals[1] = 0.5 * (y[0] - y[2])
-            vals[2] = 0.5 * (y[1] - y[3])
-            vals[3] = 0.5 * (h1 + h2)
+            vals[1] = c
+            vals[2] = sn
+            vals[3] = 0.5 * (h1 + h2) - 0.25 * (c * csum + sn * ssum)
             vals[4] = 0.25 * (h1 - h2) ** 2
             vals[5] = w
     elif flag == 0:

@@ -279,6 +279,11 @@ class RateFromDC:
         self._post_on = np.zeros(3, np.bool_)
         self._last = np.full(3, np.nan)
 
+    def start(self, t_s: float) -> None:
+        """The session starts at `t_s` (the first sample): the at-rest calibration counts from there."""
+        if np.isnan(self._sf[0]):
+            self._sf[0] = t_s
+
     def process(self, t_s, dc_m_s2, rate_rad_s, ok, dc_var):
         """Rates (M, 3) and reason bits (M,) for rows with per-disc DC level, disc rate, usability and
         DC variance (each (M, 3))."""
