@@ -49,10 +49,6 @@ class Event:
     detail: dict = field(default_factory=dict)
 
 
-class _Disconnect(Exception):
-    """The injected disconnect: end this link on purpose."""
-
-
 class Emulator:
     """Serves one host at a time on `transport` until `stop` is set (see `serve`)."""
 
@@ -88,6 +84,8 @@ class Emulator:
         self._model_t_s = 0.0
         self._next_tick = self._t0
         self._stall_until: float | None = None
+        self._disconnect_due = False
+        """The injected disconnect's model time has come: the link ends after this step."""
         self._held: list[Message] = []
         self.link_ended = threading.Event()
         """Set each time a host's link ends (for in-process users that must know; never cleared here)."""
@@ -100,6 +98,7 @@ class Emulator:
             while not stop.is_set():
                 if self.config.realtime:
                     self._advance_realtime(self._clock(), link=None)
+                    self._disconnect_due = False  # nobody connected to disconnect
                 link = self.transport.accept(MAX_WAIT_S)
                 if link is not None:
                     self._session(link, stop)
@@ -135,13 +134,13 @@ class Emulator:
                 out += self._produce(now, link)
                 out += self.firmware.status_if_changed()
                 self._transmit(out, link, wire, now)
-            self._log("stop requested", **self._motion_state())
+                if self._disconnect_due:  # what the link has not written by now is lost
+                    self._disconnect_due, reopen = False, True
+                    break
+            if not reopen:
+                self._log("stop requested", **self._motion_state())
         except LinkClosed as exc:
             self._log("link closed", cause=str(exc), **self._motion_state())
-        except _Disconnect:
-            self.faults.counters.disconnects += 1
-            self._log("disconnect injected", **self._motion_state())
-            reopen = True
         finally:
             self.firmware.host_lost()
             self._held.clear()
@@ -190,7 +189,13 @@ class Emulator:
         fw = self.firmware
         if not fw.streaming or self.scene_ended or self._stall_until is not None or not link.has_room():
             return []
-        out = self._rows(self.sim.next_block(self._fast_rows).samples)
+        odr = self.firmware.info.odr_hz
+        if self._pending_events and odr > 0 and self._pending_events[0][0] < self.sim.t_s + self._fast_rows / odr:
+            t_end = self._pending_events[0][0]  # stop at the event, so what it commands acts from its time
+            out = self._rows(self.sim.next_until(t_end).samples, t_end)
+        else:
+            batch = self.sim.next_block(self._fast_rows).samples
+            out = self._rows(batch, float(batch.t_s[-1]) if len(batch) else self.sim.now_s)
         if self.sim.done:
             out += self._scene_end()
         return out
@@ -201,31 +206,29 @@ class Emulator:
         period = self.config.batch_s
         self._next_tick += period * max(1, math.floor((now - self._next_tick) / period) + 1)
         t_model = now - self._t0
-        out = self._rows(self.sim.next_until(t_model).samples)
+        out = self._rows(self.sim.next_until(t_model).samples, t_model)
         if self.sim.done:
             out += self._scene_end()
         if link is not None and out:
             out = self._drop_overrun(out, link)
         return out
 
-    def _rows(self, batch) -> list[Message]:
-        """SAMPLES for the rows of `batch`, firing the injected events at their model times."""
+    def _rows(self, batch, t_reached_s: float) -> list[Message]:
+        """SAMPLES for the rows of `batch`, which takes the model up to t_reached_s, firing the
+        injected events due by then between the rows before and after their model times."""
         out: list[Message] = []
         start = 0
         t = batch.t_s
-        while self._pending_events:
+        while self._pending_events and self._pending_events[0][0] <= t_reached_s:
             t_ev, what = self._pending_events[0]
             k = int(np.searchsorted(t, t_ev, side="left"))
-            if k >= len(t):
-                break
             out += self.firmware.samples_for(batch.slice(start, k), self.rows_per_message)
             start = k
             self._pending_events.pop(0)
             self._model_t_s = t_ev
             out += self._fire(what, t_ev)
         out += self.firmware.samples_for(batch.slice(start, len(t)), self.rows_per_message)
-        if len(t):
-            self._model_t_s = float(t[-1])
+        self._model_t_s = max(self._model_t_s, t_reached_s)
         return out
 
     def _fire(self, what: str, t_s: float) -> list[Message]:
@@ -240,7 +243,11 @@ class Emulator:
             self.faults.counters.reboots += 1
             self.firmware.reboot(t_s, resume_stream=cfg.reboot_to == "streaming" and self.firmware.streaming)
             return []
-        raise _Disconnect()
+        self._log("disconnect injected", **self._motion_state())
+        self.faults.counters.disconnects += 1
+        self._disconnect_due = True
+        self.firmware.host_lost()  # the rows after this instant are not sent
+        return []
 
     def _scene_end(self) -> list[Message]:
         self.scene_ended = True

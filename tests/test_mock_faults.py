@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 import serial
 
-from drivers.protocol import Heartbeat, Hello, Samples, StartStream, Status
+from drivers.protocol import Hello, Samples, StartStream
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig, FaultInjector
 from mock_hw.model import Simulator, load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
 from mock_support import REPLY_TIMEOUT_S, RawSerial, scene_table, stream_until, write_scene
+from rigcore.batch import SampleBatch
 
 ODR_HZ = 1000.0
 DURATION_S = 3.0
@@ -197,8 +198,15 @@ def test_disconnect_closes_the_link_and_the_next_client_is_served(scene_path, re
     assert_rows_true(seq, rows, reference)
     run.client.close()
     again = RawSerial(run.thread.url)
-    again.send(Heartbeat())
-    assert isinstance(again.next(lambda f: isinstance(f.msg, Status), REPLY_TIMEOUT_S).msg, Status)
+    again.send(Hello())
+    again.send(StartStream())  # the rows go on from the model time the link ended at, numbered as ever
+    m = again.next(lambda f: isinstance(f.msg, Samples), REPLY_TIMEOUT_S).msg
     again.close()
+    sim = Simulator(load_scene(scene_path))  # the rig stopped the discs when the link ended at at_s
+    before = sim.next_until(at_s).samples
+    sim.set_target_rates((0.0, 0.0, 0.0))
+    after = sim.next_block(10**6).samples
+    assert m.first_seq > seq[-1]
+    assert_rows_true(m.first_seq + np.arange(len(m)), m.rows, (SampleBatch.concat([before, after]), reference[1]))
     s = run.finish()
     assert s["injected"]["disconnects"] == 1 and s["discs_stopped"] and s["clients"] == 2
