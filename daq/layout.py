@@ -6,6 +6,8 @@ left by a killed writer) sees every row up to the last flush.
 """
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import os
 import time
@@ -322,6 +324,38 @@ def _h5_reason(exc: BaseException) -> str:
     return text[text.find("(") + 1 : text.rfind(")")] if "(" in text else text
 
 
+_DAMAGE = (OSError, KeyError, ValueError, RuntimeError, TypeError, IndexError, AttributeError)
+"""What h5py (and the checks on what it returns) raise when a file's insides are damaged."""
+
+
+def _reads_file(method):
+    """LogReader methods read a file that may be damaged anywhere: whatever h5py raises for that
+    becomes LogFormatError naming the file (generators too, as they are consumed)."""
+    def damaged(self, exc: BaseException) -> LogFormatError:
+        return LogFormatError(f"{self.path}: corrupt log ({' '.join(_h5_reason(exc).split())})")
+
+    if inspect.isgeneratorfunction(method):
+        @functools.wraps(method)
+        def generator(self, *args, **kwargs):
+            try:
+                yield from method(self, *args, **kwargs)
+            except LogFormatError:
+                raise
+            except _DAMAGE as exc:
+                raise damaged(self, exc) from None
+        return generator
+
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except LogFormatError:
+            raise
+        except _DAMAGE as exc:
+            raise damaged(self, exc) from None
+    return call
+
+
 # ---------------------------------------------------------------------------------------------
 class LogReader:
     """Reads a log (complete, or left by a killed writer, or being written: opened as SWMR reader)."""
@@ -363,6 +397,7 @@ class LogReader:
                 raise LogFormatError(f"{self.path}: dataset /{key} missing or of the wrong shape")
 
     # -- metadata --------------------------------------------------------------------------
+    @_reads_file
     def attr(self, key: str, default: Any = None) -> Any:
         """A file attribute; JSON attributes are decoded."""
         if key not in self._file.attrs:
@@ -378,10 +413,12 @@ class LogReader:
         return value.item() if isinstance(value, np.generic) else value
 
     @property
+    @_reads_file
     def attrs(self) -> dict[str, Any]:
         return {k: self.attr(k) for k in self._file.attrs}
 
     @property
+    @_reads_file
     def rig_info(self) -> RigInfo | None:
         d = self.attr("rig")
         if d is None:
@@ -392,9 +429,11 @@ class LogReader:
             raise LogFormatError(f"{self.path}: attribute 'rig' is not a valid rig description ({exc})") from None
 
     @property
+    @_reads_file
     def complete(self) -> bool:
         return bool(self._file.attrs.get("complete", False))
 
+    @_reads_file
     def refresh(self) -> None:
         """See rows a live writer has flushed since the last look."""
         for g in ("samples", "events", "batches", "truth", "reference"):
@@ -406,19 +445,23 @@ class LogReader:
                 ds.refresh()
 
     @property
+    @_reads_file
     def n_samples(self) -> int:
         # a killed writer may leave columns of unequal length: only whole rows count
         return min(self._file[f"samples/{c}"].shape[0] for c in _SAMPLE_COLUMNS)
 
     @property
+    @_reads_file
     def has_truth(self) -> bool:
         return "truth/accel" in self._file
 
     @property
+    @_reads_file
     def has_reference(self) -> bool:
         return "reference/fixed_accel" in self._file
 
     # -- data ------------------------------------------------------------------------------
+    @_reads_file
     def iter_batches(self, chunk_rows: int = 65536, start: int = 0, stop: int | None = None,
                      accel_from: str = "samples") -> Iterator[SampleBatch]:
         """Samples in chunks of `chunk_rows` (bounded memory). `accel_from="reference"` puts the
@@ -432,12 +475,14 @@ class LogReader:
             b = min(a + chunk_rows, stop)
             yield SampleBatch(s["t"][a:b], accel_ds[a:b], s["angle"][a:b], s["disc_rate"][a:b], s["seq"][a:b])
 
+    @_reads_file
     def column(self, name: str, start: int = 0, stop: int | None = None) -> np.ndarray:
         """One dataset by its path below the root, e.g. 'samples/t', 'truth/accel'."""
         if name not in self._file:
             raise LogFormatError(f"{self.path}: has no /{name}")
         return self._file[name][start:stop]
 
+    @_reads_file
     def truth(self, start: int = 0, stop: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t_s, accel_m_s2, omega_rad_s) at the sample instants."""
         if not self.has_truth:
@@ -447,9 +492,11 @@ class LogReader:
         return (self._file["samples/t"][start:stop], self._file["truth/accel"][start:stop],
                 self._file["truth/omega"][start:stop])
 
+    @_reads_file
     def segments(self) -> np.ndarray:
         return self._file["samples/segment"][: self.n_samples]
 
+    @_reads_file
     def events(self) -> list[dict[str, Any]]:
         if "events/kind" not in self._file:
             return []
@@ -464,9 +511,11 @@ class LogReader:
             out.append({"t_s": float(t), "host_time_s": float(ht), "kind": kind.decode(errors="replace"), **d})
         return out
 
+    @_reads_file
     def estimate_methods(self) -> list[str]:
         return list(self._file.get("estimates", {}).keys())
 
+    @_reads_file
     def estimates(self, method: str) -> dict[str, np.ndarray]:
         key = f"estimates/{method}"
         if key not in self._file:
