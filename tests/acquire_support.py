@@ -83,7 +83,9 @@ def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by:
     t, accel, angle = t[mine], log.column("samples/accel", 0, n)[mine], log.column("samples/angle", 0, n)[mine]
     lsb = info.accel_lsb_m_s2
     assert np.max(np.abs(t - ref.t_s[idx])) <= 0.5e-6
-    assert np.max(np.abs(accel - ref.accel_m_s2[idx])) <= 0.5 * lsb * (1 + 1e-9)
+    da = np.abs(accel - ref.accel_m_s2[idx])
+    worst = np.unravel_index(np.argmax(da), da.shape)
+    assert da[worst] <= 0.5 * lsb * (1 + 1e-9), f"row {worst[0]} (seq {idx[worst[0]]}) off by {da[worst]:.3g} m/s^2"
     assert np.max(wrapped_counts_error(angle, ref.angle_rad[idx], info.encoder_cpr)) <= 0.5 + 1e-6
     assert np.ptp(ref.accel_m_s2[idx, 2]) > 1e3 * lsb  # the rows differ: the comparison has teeth
     return int(mine.sum())

@@ -116,11 +116,13 @@ def test_lost_link_is_recorded_and_the_file_closed(scene, tmp_path, capsys):
 
 def test_reconnects_after_a_lost_link_and_records_the_full_duration(scene, tmp_path, capsys):
     out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "tcp", "--disconnect-at", "1.2") as mock:
+    # what the link held at the disconnect (up to 64 KiB, 0.8 s of rows) is lost: the first
+    # segment still reaches speed (0.78 s) but not the duration (2 s)
+    with rig_mock(scene, tmp_path, "tcp", "--disconnect-at", "2.5") as mock:
         rc = main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "2", "-o", str(out), "--quiet",
                    "--reconnect-s", "10"])
         _, summary, _ = mock.stop()
-    assert rc == 0, capsys.readouterr().err
+    assert rc == 0, "".join(capsys.readouterr())
     assert summary["clients"] == 2 and host_stopped_discs(summary)
     with LogReader(out) as log:
         assert log.complete

@@ -72,7 +72,7 @@ def test_serial_session_records_every_row_the_emulator_sent(link, serial_scene, 
     with rig_mock(serial_scene, tmp_path, link) as mock:
         rc = main(["acquire", *link_args(link, mock.url), *_speeds(), "--duration", str(DURATION_S),
                    "-o", str(out), "--quiet"])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
         mrc, summary, err = mock.stop()
     assert mrc == 0, err
     assert host_stopped_discs(summary), summary["events"][-3:]
@@ -104,9 +104,11 @@ def _check_can_session(out, frames, scene, spec: str, rows_sent: int) -> None:
     rows, set_speed = _can_log_rows(frames)
     assert set_speed == 2  # the command and the stop
     # every recorded row crossed the bus, in order; the rows not recorded are the last ones,
-    # queued behind the stop's acknowledgement (CAN sends replies ahead of queued rows)
+    # queued behind the stop's acknowledgement (CAN sends replies ahead of queued rows): at most
+    # the emulator's CAN outbox (64 rows), an slcan adapter's serial queue (2 KiB, 23 rows) and
+    # the rows the driver's decoder held (a batch, 4 open rows)
     assert rows[:n] == [s % 65536 for s in range(n)]
-    assert 0 <= len(rows) - n <= 64 + 8
+    assert 0 <= len(rows) - n <= 64 + 23 + 3 + 4
     assert len(rows) <= rows_sent
     assert logged >= 4 * len(rows)
 
@@ -117,7 +119,7 @@ def test_slcan_session_and_can_frame_log(can_scene, tmp_path, capsys):
         spec = f"slcan:{mock.url}?sleep_after_open=0"
         rc = main(["acquire", "--can", spec, *_speeds(), "--duration", str(DURATION_S), "-o", str(out),
                    "--can-log", str(frames), "--quiet"])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
         mrc, summary, err = mock.stop()
     assert mrc == 0, err
     assert host_stopped_discs(summary)
@@ -134,7 +136,7 @@ def test_virtual_can_session_from_a_session_file(can_scene, tmp_path, capsys):
     emu = virtual_rig(load_scene(can_scene), channel, EmulatorConfig(realtime=False), unbounded=True).start()
     try:
         rc = main(["acquire", "--config", str(session), *_speeds(), "--duration", str(DURATION_S)])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
     finally:
         emu.stop()
     summary = emu.emulator.summary()
@@ -148,7 +150,7 @@ def test_live_estimates_equal_reprocessing_the_log(serial_scene, tmp_path, capsy
     with rig_mock(serial_scene, tmp_path, "pty") as mock:
         rc = main(["acquire", "--port", mock.url, *_speeds(), "--duration", "2", "-o", str(out), "--quiet",
                    "--method", "quarter-turn", "--method", "demod", "--param", "window_turns=2"])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
         mock.stop()
     est_qt, est_demod = tmp_path / "qt.est.h5", tmp_path / "demod.est.h5"
     assert main(["reprocess", str(out), "-o", str(est_qt), "--method", "quarter-turn", "--quiet"]) == 0

@@ -72,7 +72,7 @@ def test_reversals_flip_the_discs_and_give_the_rate_from_dc(tmp_path, capsys):
     with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
         rc = main(["acquire", "--port", mock.url, "--speeds", "100,-100,100", "--duration", "5",
                    "--reversal-period", "1.5", "--method", "kalman", "-o", str(out), "--quiet"])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
         _, summary, _ = mock.stop()
     assert host_stopped_discs(summary)
     with LogReader(out) as log:
@@ -117,7 +117,7 @@ def test_live_plot_follows_a_session_headless(agg, tmp_path, capsys, monkeypatch
     with rig_mock(scene, tmp_path, "pty") as mock:
         rc = main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "2", "-o", str(out),
                    "--quiet", "--plot", "--method", "quarter-turn"])
-        assert rc == 0, capsys.readouterr().err
+        assert rc == 0, "".join(capsys.readouterr())
         mock.stop()
     (plot,) = made
     assert plot.draws >= 2  # while recording, and the final state

@@ -7,6 +7,8 @@ import queue
 import threading
 from typing import Callable
 
+import numpy as np
+
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
@@ -72,3 +74,23 @@ class LiveEstimators:
     def close(self) -> None:
         self._queue.put(_END)
         self._thread.join()
+
+
+WARM_UP_ROWS = 2000
+
+
+def warm_up(methods: tuple[str, ...], params: dict[str, str]) -> None:
+    """Run each method once over a second of synthetic rows, so that numba compiles (or loads
+    its cache) now, before a rig is opened: compiling holds the interpreter for seconds, which
+    would starve the driver's heartbeat and trip the rig's watchdog."""
+    from estimator import make_estimator, method_params
+
+    rig = RigInfo(odr_hz=2000.0)
+    t = np.arange(WARM_UP_ROWS) / rig.odr_hz
+    angle = np.mod(100.0 * t[:, None] + np.array([0.0, 1.0, 2.0]), 2 * np.pi)
+    accel = 9.8 * np.cos(angle) - rig.radius_m[0] * 100.0**2
+    batch = SampleBatch(t, accel, angle, np.full((WARM_UP_ROWS, 3), 100.0), np.arange(WARM_UP_ROWS))
+    for m in methods:
+        est = make_estimator(m, rig, **{k: v for k, v in params.items() if k in {p.name for p in method_params(m)}})
+        est.update(batch)
+        est.finish()

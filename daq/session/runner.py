@@ -21,6 +21,7 @@ from rigcore.errors import LinkError, RigRefused, UserError
 from .book import StreamBook
 from .canlog import CanFrameLog
 from .display import Status, StatusDisplay, format_estimate
+from .live_estimates import warm_up
 from .options import SessionError, SessionSettings
 from .recorder import Recorder
 from .signals import StopRequest
@@ -122,6 +123,8 @@ class Session:
             from estimator.calibration import check_rig
 
             cal = read_calibration(s.calibration)
+        if s.methods:
+            warm_up(s.methods, s.estimator_params)
         if s.can_log is not None:
             check_writable(s.can_log, "--can-log", s.overwrite)
             self._can_log = CanFrameLog(s.can_log, overwrite=s.overwrite)
