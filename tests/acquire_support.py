@@ -66,11 +66,14 @@ class AcquireProcess:
             self.proc.wait()
 
 
-def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by: str = "seq") -> int:
+def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by: str = "seq",
+                                counts: float = 0.5) -> int:
     """Every row is the Simulator's row of the same model index (same scene and seed, rates
-    commanded at model time 0), to the wire's quantisation; returns the number of rows checked.
-    `by="seq"`: the index is the sequence number (rows of the first segment); `by="time"`: the
-    index follows from the device time (every row; the rig did not reboot)."""
+    commanded at model time 0), to `counts` of the wire's quantisation; returns the number of
+    rows checked. `by="seq"`: the index is the sequence number (rows of the first segment);
+    `by="time"`: the index follows from the device time (every row; the rig did not reboot).
+    A real-time run commands its rates at some model time: re-commanding the scene's own rate
+    perturbs the model by ~1e-12, which can move a value across a rounding step (`counts=1`)."""
     n = log.n_samples
     t = log.column("samples/t", 0, n)
     if by == "seq":
@@ -85,8 +88,8 @@ def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by:
     assert np.max(np.abs(t - ref.t_s[idx])) <= 0.5e-6
     da = np.abs(accel - ref.accel_m_s2[idx])
     worst = np.unravel_index(np.argmax(da), da.shape)
-    assert da[worst] <= 0.5 * lsb * (1 + 1e-9), f"row {worst[0]} (seq {idx[worst[0]]}) off by {da[worst]:.3g} m/s^2"
-    assert np.max(wrapped_counts_error(angle, ref.angle_rad[idx], info.encoder_cpr)) <= 0.5 + 1e-6
+    assert da[worst] <= counts * lsb * (1 + 1e-9), f"row {worst[0]} (seq {idx[worst[0]]}) off by {da[worst]:.3g} m/s^2"
+    assert np.max(wrapped_counts_error(angle, ref.angle_rad[idx], info.encoder_cpr)) <= counts + 1e-6
     assert np.ptp(ref.accel_m_s2[idx, 2]) > 1e3 * lsb  # the rows differ: the comparison has teeth
     return int(mine.sum())
 

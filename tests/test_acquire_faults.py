@@ -88,7 +88,7 @@ def test_sigkill_leaves_every_sample_up_to_a_second_before_the_kill(scene, tmp_p
         assert host_time[-1] >= t_kill - 1.0  # rows received up to 1 s before the kill are there
         assert last_row <= n
         assert np.all(np.diff(log.column("samples/seq", 0, n)) == 1)  # real time: from the stream's start on
-        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3)
+        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3, counts=1.0)
     assert main(["inspect", str(out)]) == 0
     assert "INCOMPLETE" in capsys.readouterr().out
 
