@@ -16,7 +16,10 @@ from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
 
 RECV_TIMEOUT_S = 0.02
-"""A bus quiet for this long flushes the rows held for reassembly."""
+"""A bus quiet for this long hands over the complete rows held for reassembly."""
+STALE_ROW_S = 0.5
+"""A bus quiet for this long also drops rows still missing a frame (a loaded host may pause
+between a row's frames for longer than RECV_TIMEOUT_S: those rows must survive)."""
 MAX_DRAIN = 4096
 RIG_TO_HOST_FILTERS = [
     {"can_id": 0x020, "can_mask": 0x7FC, "extended": False},  # ACK, NAK, STATUS, INFO_SEG
@@ -51,6 +54,7 @@ class CanRig(Rig):
             heartbeat_period_s=heartbeat_period_s,
         )
         self._decoder = CanDecoder()
+        self._quiet_s = 0.0
         self._frame_listener = frame_listener
         self._listener_lock = threading.Lock()
         try:
@@ -87,16 +91,18 @@ class CanRig(Rig):
         try:
             msg = self._bus.recv(timeout=RECV_TIMEOUT_S)
             if msg is None:
-                return self._decoder.flush()
+                self._quiet_s += RECV_TIMEOUT_S
+                return self._decoder.flush(drop_incomplete=self._quiet_s >= STALE_ROW_S)
+            self._quiet_s = 0.0
             out: list[Frame] = []
-            for _ in range(MAX_DRAIN):
+            drained = 0
+            while msg is not None:  # every frame received is fed, then at most MAX_DRAIN per call
                 if self._frame_listener is not None:
                     self._listen(msg)
                 if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id):
                     out += self._decoder.feed(msg.arbitration_id, msg.data)
-                msg = self._bus.recv(timeout=0)
-                if msg is None:
-                    break
+                drained += 1
+                msg = self._bus.recv(timeout=0) if drained < MAX_DRAIN else None
             return out
         except (can.CanError, OSError, ValueError, AttributeError) as exc:
             raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None

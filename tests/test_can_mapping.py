@@ -217,3 +217,20 @@ def test_bus_load_table_in_the_docs():
     load = {odr: (odr * row_bits + control) / 1e6 for odr in (500, 1000, 2000, 4000)}
     assert [round(100 * v, 1) for v in load.values()] == [27.2, 54.2, 108.2, 216.2]
     assert math.floor((0.7e6 - control) / row_bits) == 1292
+
+
+def test_a_pause_inside_a_row_loses_nothing_until_the_row_is_stale():
+    """A quiet bus hands over complete rows but keeps a row whose frames are still coming."""
+    from drivers.protocol import CanDecoder, Samples, encode_can
+
+    msg = Samples.build(0, np.array([10, 20], dtype=np.uint32), np.ones((2, 3), dtype=np.int32),
+                        np.zeros((2, 3), dtype=np.uint32), np.zeros((2, 3)))
+    frames = encode_can(msg, 0)
+    dec = CanDecoder()
+    got = []
+    for i, (cid, data) in enumerate(frames):
+        got += dec.feed(cid, data)
+        got += dec.flush(drop_incomplete=False)  # a pause after every frame
+    got += dec.flush()
+    rows = sum(len(f.msg.rows) for f in got if isinstance(f.msg, Samples))
+    assert rows == 2 and dec.duplicate_frames == 0

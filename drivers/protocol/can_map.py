@@ -200,10 +200,10 @@ class CanDecoder:
         self.frames_ok += 1
         return out
 
-    def flush(self) -> list[Frame]:
-        """The rows held back so far; rows still missing a frame are dropped (call when the bus
-        has been quiet for longer than a row takes to send)."""
-        self._emit_ready(drop_incomplete=True)
+    def flush(self, drop_incomplete: bool = True) -> list[Frame]:
+        """The complete rows held back so far, in order; with `drop_incomplete`, rows still missing
+        a frame are dropped too (call when the bus has been quiet for longer than a row takes)."""
+        self._emit_ready(drop_incomplete=drop_incomplete)
         return self._take_ready()
 
     def _message(self, cid: CanId, data: bytes) -> list[Frame]:
