@@ -21,8 +21,8 @@ class SerialRig(Rig):
 
     Ports are opened exclusively; the baud rate matters only for real UARTs. The reader thread
     reads whatever is waiting (`read(in_waiting or 1)`, gathering up to 64 KiB while more is
-    waiting); for URL ports (sockets) it reads chunks of up to 64 KiB, as their `in_waiting`
-    only says whether anything is there."""
+    waiting); for URL ports (sockets), whose `in_waiting` only says whether anything is there,
+    it waits for one byte and then takes what has arrived, up to 64 KiB."""
 
     def __init__(self, url: str, *, baudrate: int = 2_000_000, **rig_kwargs) -> None:
         super().__init__(url, **rig_kwargs)
@@ -51,7 +51,14 @@ class SerialRig(Rig):
     def _receive(self) -> list[Frame]:
         try:
             if self._chunked:
-                data = self._port.read(READ_CHUNK)
+                # a URL port's read(n) waits for all n bytes: wait for one, then take what is there
+                data = self._port.read(1)
+                if data:
+                    self._port.timeout = 0
+                    try:
+                        data += self._port.read(READ_CHUNK)
+                    finally:
+                        self._port.timeout = READ_TIMEOUT_S
             else:
                 data = self._port.read(self._port.in_waiting or 1)
                 while len(data) < READ_CHUNK and (waiting := self._port.in_waiting):
