@@ -92,8 +92,8 @@ class _Table:
                 name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
                 chunks=(chunk_rows, *shape), **kw,
             )
-            ds.attrs["units"] = unit
-            ds.attrs["description"] = desc
+            _set_text(ds.attrs, "units", unit)
+            _set_text(ds.attrs, "description", desc)
         self._pending: list[dict[str, np.ndarray]] = []
         self._pending_rows = 0
 
@@ -135,13 +135,28 @@ class _ClosesOnExit:
             self.abort()
 
 
+def _set_text(attrs: h5py.AttributeManager, key: str, text: str) -> None:
+    """A string attribute, fixed-length UTF-8: variable-length strings live in a global heap, and
+    HDF5 can loop forever reading a damaged one (HDFGroup/hdf5#1707), so a log has none."""
+    raw = text.encode("utf-8")
+    attrs.create(key, raw, dtype=h5py.string_dtype("utf-8", max(len(raw), 1)))
+
+
+def _get_text(attrs: h5py.AttributeManager, key: str) -> str | None:
+    """A string attribute as str (fixed- or variable-length), None if absent or not a string."""
+    value = attrs.get(key)
+    if isinstance(value, bytes):
+        return value.decode("utf-8", errors="replace")
+    return value if isinstance(value, str) else None
+
+
 def _write_root_attrs(f: h5py.File, format_name: str, attrs: dict[str, Any]) -> None:
-    f.attrs["format"] = format_name
+    _set_text(f.attrs, "format", format_name)
     f.attrs["format_version"] = FORMAT_VERSION
-    f.attrs["software_version"] = software_version()
+    _set_text(f.attrs, "software_version", software_version())
     f.attrs["created_unix_s"] = time.time()
     for key, value in attrs.items():
-        f.attrs[key] = _json_attr(value)
+        _set_text(f.attrs, key, _json_attr(value))
 
 
 @dataclass(frozen=True)
@@ -186,7 +201,7 @@ class LogWriter(_ClosesOnExit):
             raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
         f = self._file
         _write_root_attrs(f, FORMAT_NAME, attrs)
-        f.attrs["source"] = source
+        _set_text(f.attrs, "source", source)
         f.attrs["complete"] = False
         self._tables = {"samples": _Table(f.create_group("samples"), _SAMPLE_COLUMNS, chunk_rows, compression)}
         self._tables["batches"] = _Table(f.create_group("batches"), _BATCH_COLUMNS, 1024, compression)
@@ -309,7 +324,7 @@ class LogWriter(_ClosesOnExit):
 
 def _mark_complete(f: h5py.File, final_attrs: dict[str, Any] | None) -> None:
     for key, value in (final_attrs or {}).items():
-        f.attrs[key] = _json_attr(value)
+        _set_text(f.attrs, key, _json_attr(value))
     f.attrs["complete"] = True
     f.attrs["closed_unix_s"] = time.time()
 
@@ -386,7 +401,7 @@ class LogReader:
 
     def _validate(self) -> None:
         f = self._file
-        if f.attrs.get("format") != FORMAT_NAME:
+        if _get_text(f.attrs, "format") != FORMAT_NAME:
             raise LogFormatError(f"{self.path}: not a rig log (attribute 'format' is {f.attrs.get('format')!r})")
         version = int(f.attrs.get("format_version", -1))
         if version != FORMAT_VERSION:
@@ -588,7 +603,7 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
     except OSError as exc:
         raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
     with f:
-        if f.attrs.get("format") != ESTIMATES_FORMAT_NAME:
+        if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
             raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
         key = f"estimates/{method}"
         if key not in f:
@@ -608,6 +623,6 @@ def estimate_methods_in(path: str | os.PathLike) -> list[str]:
     except OSError as exc:
         raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
     with f:
-        if f.attrs.get("format") != ESTIMATES_FORMAT_NAME:
+        if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
             raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
         return list(f.get("estimates", {}).keys())

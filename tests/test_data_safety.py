@@ -97,21 +97,23 @@ PLAIN_ATTRS = {"format", "format_version", "software_version", "source", "create
 
 def assert_metadata_is_plain(path: Path) -> dict:
     """Every attribute in the file is a string, number or bool (no opaque or object data that a
-    pickle could hide in); every root attribute beyond the plain ones is a JSON object or array.
-    Returns the decoded JSON attributes."""
+    pickle could hide in), strings fixed-length (no global heap: HDF5 can hang on a damaged one);
+    every root attribute beyond the plain ones is a JSON object or array. Returns the decoded
+    JSON attributes."""
     decoded = {}
     with h5py.File(path, "r") as f:
         objects = [f]
         f.visititems(lambda name, obj: objects.append(obj))
         for obj in objects:
             for key in obj.attrs:
-                t = obj.attrs.get_id(key).get_type().get_class()
-                assert t in (h5py.h5t.STRING, h5py.h5t.INTEGER, h5py.h5t.FLOAT, h5py.h5t.ENUM), (obj.name, key, t)
+                t = obj.attrs.get_id(key).get_type()
+                assert t.get_class() in (h5py.h5t.STRING, h5py.h5t.INTEGER, h5py.h5t.FLOAT, h5py.h5t.ENUM), (obj.name, key)
+                assert not (t.get_class() == h5py.h5t.STRING and t.is_variable_str()), (obj.name, key)
         for key, value in f.attrs.items():
             if key in PLAIN_ATTRS:
                 continue
-            assert isinstance(value, str), key
-            decoded[key] = json.loads(value)
+            assert isinstance(value, bytes), key
+            decoded[key] = json.loads(value.decode("utf-8"))
             assert isinstance(decoded[key], (dict, list)), key
     return decoded
 
