@@ -153,19 +153,23 @@ class _Table:
                 raise self.error(key, "unknown key")
 
 
-def load_scene(path) -> Scene:
-    """Read and validate a scene file; raise SceneError naming the file and the key."""
+def read_scene_toml(path) -> dict:
+    """The parsed TOML of a scene file; SceneError naming the file if it cannot be read."""
     file = str(path)
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            return tomllib.load(f)
     except OSError as e:
         raise SceneError(f"{file}: cannot read scene: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{file}: invalid TOML: {e}") from None
     except UnicodeDecodeError as e:
         raise SceneError(f"{file}: invalid TOML: not UTF-8 text ({e.reason} at byte {e.start})") from None
-    return scene_from_dict(data, file, Path(path).resolve().parent)
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file; raise SceneError naming the file and the key."""
+    return scene_from_dict(read_scene_toml(path), str(path), Path(path).resolve().parent)
 
 
 def scene_from_dict(data: dict, file: str, base_dir: Path) -> Scene:
