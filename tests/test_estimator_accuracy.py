@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from estimator_support import fixed_batch, run, simulate, truth_at
+from estimator_support import fixed_batch, run, simulate, simulate_modified, truth_at
+from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 SIGMA2 = 0.01  # the scenes' white-noise variance per sample (Table 1)
 
@@ -85,3 +86,19 @@ def test_the_strapdown_twins_drift_away_meanwhile(drift):
     # bias 0.5 + drift 0.005 t: 0.5 at the start, 3.5 at the end
     np.testing.assert_allclose(err[0], 0.5, atol=0.03)
     np.testing.assert_allclose(err[-1], 3.5, atol=0.03)
+
+
+@pytest.mark.parametrize("method", ["demod", "kalman"])
+def test_quantised_encoder_angles_leave_no_bias(method):
+    """A count's reported angle is the centre of its interval: angle errors average to zero, so
+    gravity does not leak into X and Y. (Counts floored to the interval's start would rotate every
+    disc by pi / cpr on average: g pi / (2 cpr) = 0.015 m/s^2 of bias on X and Y at 1024 counts.)"""
+    cpr = 1024
+    rig, block = simulate_modified("white-noise-4k", 6.0, rig={"encoder_cpr": cpr, "encoder_quantise": True},
+                                   sensors={"noise_var_m2_s4": 1e-4})
+    est = run(method, rig, block.samples)
+    late = est.valid & (est.t_s > 1.0)
+    assert late.sum() > 400
+    accel, _ = truth_at(block, est.t_s[late])
+    bias = (est.accel_m_s2[late] - accel).mean(axis=0)
+    assert np.all(np.abs(bias) < 0.2 * STANDARD_GRAVITY_M_S2 * math.pi / (2 * cpr)), bias

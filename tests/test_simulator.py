@@ -243,14 +243,17 @@ def test_true_radius_and_encoder_offset_may_differ_from_nominal():
     np.testing.assert_allclose(b.samples.accel_m_s2[:, 0], level_reading(th[:, 0], 0), atol=1e-9)
 
 
-def test_encoder_quantisation_floors_to_whole_counts():
+def test_encoder_quantisation_rounds_to_the_nearest_count():
+    """The reported angle of a count is the centre of its interval (as the wire's angle_to_counts):
+    within half a count of the true angle, and unbiased."""
     b = run(scene("", rig="encoder_quantise = true\nencoder_cpr = 1000"))
     count = 2 * np.pi / 1000
     true = np.mod(W * b.samples.t_s, 2 * np.pi)
     a = b.samples.angle_rad[:, 0]
     assert np.allclose(a / count, np.round(a / count), atol=1e-9)
-    gap = np.mod(true - a, 2 * np.pi)
-    assert np.all((gap >= -1e-9) & (gap < count + 1e-9))
+    err = np.angle(np.exp(1j * (a - true)))
+    assert np.all(np.abs(err) <= count / 2 + 1e-9)
+    assert abs(err.mean()) < 0.05 * count  # floored counts would be -count / 2 on average
     assert np.all((b.samples.angle_rad >= 0) & (b.samples.angle_rad < 2 * np.pi))
 
 

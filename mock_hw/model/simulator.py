@@ -190,10 +190,11 @@ class Simulator:
                         np.ascontiguousarray(fixed.T))
 
     def _encoder_angle(self, theta: np.ndarray) -> np.ndarray:
-        """Measured angle in [0, 2 pi): wrapped, and floored to whole counts if quantised."""
+        """Measured angle in [0, 2 pi): wrapped, and rounded to the nearest whole count if quantised (the
+        reported angle of a count is the centre of its interval, as on the wire)."""
         rig = self.scene.rig
         if rig.encoder_quantise:
-            counts = np.floor(theta * (rig.encoder_cpr / TWO_PI))
+            counts = np.rint(theta * (rig.encoder_cpr / TWO_PI))
             return np.mod(counts, rig.encoder_cpr) * (TWO_PI / rig.encoder_cpr)
         a = np.mod(theta, TWO_PI)
         a[a >= TWO_PI] = 0.0
