@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.protocol import Samples, counts_to_accel, counts_to_angle
+from drivers.protocol import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
@@ -58,15 +58,17 @@ class SampleAssembler:
 
     - sequence numbers and device clock are unwrapped across their 32-bit wrap (the clock also
       across long gaps, using the host clock to count whole wraps);
-    - a forward jump of the sequence is a gap; rows repeating ones already delivered (same
-      sequence, same device time) are dropped; a sequence going back to rows never seen, or
-      forward while the clock goes back, is a reboot: numbering restarts from the rig's counters.
+    - a forward jump of the sequence is a gap; rows repeating ones already delivered (the same
+      row: sequence, device time and readings) are dropped; a sequence going back to rows never
+      seen (a rig that rebooted on the same sample grid repeats sequence and clock, not the
+      readings), or forward while the clock goes back, is a reboot: numbering restarts from the
+      rig's counters.
     After `new_segment()` (a fresh START_STREAM) a forward jump is expected and not a gap."""
 
     def __init__(self, rig: RigInfo, history_rows: int = 8192) -> None:
         self.rig = rig
         self._hist_seq = np.full(history_rows, -1, dtype=np.int64)
-        self._hist_t = np.zeros(history_rows, dtype=np.uint32)
+        self._hist_rows = np.zeros(history_rows, dtype=ROW_DTYPE)
         self._expected: int | None = None
         """Unwrapped sequence number of the next row."""
         self._last_t_us = 0
@@ -92,7 +94,7 @@ class SampleAssembler:
             clock_back = _signed32(int(t[0]) - self._last_t_us) < 0 and not self._long_pause(host_time_s)
             reboot = False
             if d < 0:
-                start = self._repeated_rows(self._expected + d, t, -d)
+                start = self._repeated_rows(self._expected + d, msg.rows, -d)
                 reboot = start < 0
                 if start > 0:
                     s0 = self._expected + d
@@ -127,7 +129,7 @@ class SampleAssembler:
             seq=seq,
             host_time_s=host_time_s,
         )
-        self._remember(seq, t)
+        self._remember(seq, rows)
         self._expected = int(seq[-1]) + 1
         self._last_t_us, self._last_t_ext_us, self._last_host_s = int(t[-1]), int(t_ext[-1]), host_time_s
         return batch, anomalies
@@ -144,14 +146,15 @@ class SampleAssembler:
             step += max(0, round((host_us - step) / WRAP)) * WRAP
         return step
 
-    def _repeated_rows(self, first_ext: int, t: np.ndarray, overlap: int) -> int:
-        """How many leading rows repeat delivered ones (-1 if they do not match history: a reboot)."""
+    def _repeated_rows(self, first_ext: int, rows: np.ndarray, overlap: int) -> int:
+        """How many leading rows repeat delivered ones, byte for byte (-1 if they do not match
+        history: a reboot)."""
         if overlap > len(self._hist_seq) or first_ext < 0:
             return -1
-        k = min(overlap, len(t))
+        k = min(overlap, len(rows))
         seq = first_ext + np.arange(k, dtype=np.int64)
         idx = seq % len(self._hist_seq)
-        if np.array_equal(self._hist_seq[idx], seq) and np.array_equal(self._hist_t[idx], t[:k]):
+        if np.array_equal(self._hist_seq[idx], seq) and self._hist_rows[idx].tobytes() == rows[:k].tobytes():
             return k
         return -1
 
@@ -163,8 +166,8 @@ class SampleAssembler:
         self._hist_seq[:] = -1
         return msg.first_seq, int(msg.t_us[0])
 
-    def _remember(self, seq: np.ndarray, t: np.ndarray) -> None:
+    def _remember(self, seq: np.ndarray, rows: np.ndarray) -> None:
         keep = min(len(seq), len(self._hist_seq))
         idx = seq[-keep:] % len(self._hist_seq)
         self._hist_seq[idx] = seq[-keep:]
-        self._hist_t[idx] = t[-keep:]
+        self._hist_rows[idx] = rows[-keep:]

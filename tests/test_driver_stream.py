@@ -13,11 +13,14 @@ RIG = RigInfo(accel_lsb_m_s2=0.5, encoder_cpr=8)
 WRAP = 2**32
 
 
-def msg(first_seq, t_us):
+def msg(first_seq, t_us, boot=0):
+    """Rows whose readings are a function of their sequence number (and of the rig's boot), as a
+    repeated frame repeats them."""
     t_us = np.asarray(t_us, dtype=np.int64)
     n = len(t_us)
-    acc = np.arange(3 * n).reshape(n, 3) - 4
-    return Samples.build(first_seq % WRAP, t_us % WRAP, acc, np.arange(3 * n).reshape(n, 3) % 8, np.zeros((n, 3)))
+    row = (first_seq + np.arange(n))[:, None] * 3 + np.arange(3)
+    acc = row % 1000 - 4 + 1000 * boot
+    return Samples.build(first_seq % WRAP, t_us % WRAP, acc, row % 8, np.zeros((n, 3)))
 
 
 def test_scaling_of_a_batch():
@@ -103,3 +106,17 @@ def test_same_seq_different_time_is_a_reboot_not_a_duplicate():
     asm.push(msg(0, [1000, 1250, 1500]))
     b, (a,) = asm.push(msg(1, [40, 290]))
     assert a.kind == "reboot" and list(b.seq) == [1, 2]
+
+
+def test_reboot_on_the_same_sample_grid_is_a_reboot_not_a_duplicate():
+    """A rig that reboots restarts sequence and clock together: on a fixed sample grid the
+    rows after the reboot carry the sequence numbers and times of the first rows of the last
+    boot. Only the readings tell them apart."""
+    asm = SampleAssembler(RIG)
+    asm.push(msg(0, 250 * np.arange(40)))
+    b, anomalies = asm.push(msg(0, 250 * np.arange(10), boot=1))
+    assert [a.kind for a in anomalies] == ["reboot"]
+    np.testing.assert_array_equal(b.seq, np.arange(10))
+    np.testing.assert_array_equal(b.accel_m_s2, msg(0, 250 * np.arange(10), boot=1).accel_counts * RIG.accel_lsb_m_s2)
+    b, anomalies = asm.push(msg(5, 250 * np.arange(5, 15), boot=1))  # a repeat after it is still a repeat
+    assert [(a.kind, a.rows) for a in anomalies] == [("duplicate", 5)] and list(b.seq) == list(range(10, 15))
