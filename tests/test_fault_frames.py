@@ -1,0 +1,195 @@
+"""Frame faults through a whole session: the emulator corrupts, drops and repeats the frames it
+sends (serial over a pty: `rig mock` and `rig acquire` subprocesses; CAN on a python-can virtual
+channel, in process), `rig acquire` records, and the log is checked against the Simulator's
+rows for the same scene and seed and against the emulator's own count of what it broke.
+
+- bit errors (1e-5 and 1e-3 per byte): no damaged row is stored (every stored row is the
+  Simulator's), every row of a corrupted frame is missing, the decoder counted the rejects,
+  the missing rows between the first and last stored one are `gap` events;
+- dropped frames: the rows lost are exactly the rows of the dropped frames, as gap events;
+- duplicated frames: every repeat is removed (by sequence number) and counted."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from daq.layout import LogReader
+from fault_support import (Outcome, can_session, check_rows, decoder_counts, duplicate_rows, events, fault_scene,
+                           gap_rows, max_gap_s, report, serial_session)
+from mock_hw.faults import FaultConfig
+
+pytestmark = pytest.mark.timeout(180)
+
+SERIAL_ODR_HZ = 4000.0
+CAN_ODR_HZ = 1000.0
+"""The highest rate the CAN bus carries (docs/protocol.md, bus load)."""
+
+
+@pytest.fixture(scope="module")
+def serial_scene(tmp_path_factory):
+    return fault_scene(tmp_path_factory.mktemp("frames") / "serial.toml", SERIAL_ODR_HZ)
+
+
+@pytest.fixture(scope="module")
+def can_scene(tmp_path_factory):
+    return fault_scene(tmp_path_factory.mktemp("frames") / "can.toml", CAN_ODR_HZ)
+
+
+def stored(log: LogReader) -> np.ndarray:
+    seq = log.column("samples/seq", 0, log.n_samples)
+    assert np.all(np.diff(seq) > 0)  # increasing: no row twice, none out of order
+    return seq
+
+
+def account(seq: np.ndarray, log: LogReader) -> tuple[int, int, int]:
+    """(rows missing before the first stored row, between first and last (all as gap events),
+    after the last) of a stream numbered from 0."""
+    inside = int(seq[-1] - seq[0] + 1 - len(seq))
+    assert gap_rows(log) == inside
+    assert len(events(log, "gap")) == int(np.count_nonzero(np.diff(seq) > 1))
+    return int(seq[0]), inside, 0
+
+
+def completed(s) -> None:
+    assert s.rc == 0, s.stderr
+    assert s.summary["discs_stopped"]
+
+
+# --- bit errors ---------------------------------------------------------------------------------
+SERIAL_BIT_ERRORS = [
+    # (per byte, recorded seconds, rows per frame (batch ms), fault seed)
+    (1e-5, 10.0, 10.0, 5),
+    (1e-3, 3.0, 2.0, 5),
+]
+"""Fault seeds under which the rig's INFO reply survives the first time (which frames are hit
+is reproducible per seed, docs/mock.md): the handshake is not what these cases measure."""
+
+
+@pytest.mark.parametrize("ber, duration_s, batch_ms, seed", SERIAL_BIT_ERRORS)
+def test_serial_bit_errors_reject_every_damaged_frame(serial_scene, tmp_path, ber, duration_s, batch_ms, seed):
+    s = serial_session(serial_scene, tmp_path, ["--bit-error-rate", str(ber), "--fault-seed", str(seed),
+                                                "--batch-ms", str(batch_ms)], ["--duration", str(duration_s)])
+    completed(s)
+    inj = s.summary["injected"]
+    rows_per_frame = math.ceil(SERIAL_ODR_HZ * batch_ms / 1000)
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene)  # nothing damaged was stored
+        seq = stored(log)
+        lead, inside, _ = account(seq, log)
+        trail = s.summary["rows_sent"] - 1 - int(seq[-1])
+        assert lead + inside + trail + n == s.summary["rows_sent"]
+        lost = s.summary["rows_sent"] - n
+        # every row of a corrupted frame is lost; an intact frame is lost only when a corrupted
+        # neighbour's delimiter was hit (the two arrive as one damaged frame)
+        assert inj["sample_rows_corrupted"] <= lost <= inj["sample_rows_corrupted"] + rows_per_frame * inj["frames_corrupted"]
+        rejects = decoder_counts(log)
+        rejected = sum(rejects.values())
+        assert inj["by_class"]["stream"]["frames_corrupted"] > 3 and rejected > 0
+        assert set(rejects) <= {"crc_errors", "cobs_errors", "short_frames", "oversize_frames"}
+        stop = events(log, "stop")[-1]
+        assert stop["gaps"] == len(events(log, "gap")) and stop["lost_rows"] == inside
+        longest_gap_s = max_gap_s(log)
+    report(Outcome(
+        fault=f"bit errors {ber:g}/byte", link="serial (pty)", order=10 + int(ber > 1e-4),
+        injected=f"{inj['frames_corrupted']} frames corrupted ({inj['bits_flipped']} bits flipped; "
+                 f"{inj['by_class']['stream']['frames_corrupted']} of them SAMPLES)",
+        detected=f"{rejected} frames rejected ({', '.join(f'{k} {v}' for k, v in sorted(rejects.items()))}); "
+                 f"{stop['gaps']} gap events; 0 damaged rows stored",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=lost,
+        recovery=f"next good frame (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
+        extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside, "lost_after_last": trail}))
+
+
+CAN_BIT_ERRORS = [(1e-5, 8.0, 1), (1e-3, 3.0, 1)]
+"""(per byte, recorded seconds, fault seed): as for serial, seeds whose INFO survives."""
+
+
+@pytest.mark.parametrize("ber, duration_s, seed", CAN_BIT_ERRORS)
+def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, duration_s, seed):
+    """On CAN a frame with a flipped bit fails the bus CRC and is lost (docs/mock.md): the row it
+    belonged to is incomplete, dropped by the decoder and recorded as a gap."""
+    s = can_session(can_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=seed),
+                    ["--duration", str(duration_s)], f"fault-ber-{ber:g}")
+    completed(s)
+    inj = s.summary["injected"]
+    with LogReader(s.log) as log:
+        n = check_rows(log, can_scene, can=True)
+        seq = stored(log)
+        lead, inside, _ = account(seq, log)
+        corrupted_rows = inj["by_class"]["stream"].get("frames_corrupted", 0)  # one row per frame hit
+        assert corrupted_rows > 0
+        # a row is lost when any of its four frames was hit (two hits may share a row)
+        assert math.ceil(corrupted_rows / 4) <= lead + inside <= corrupted_rows
+        counts = decoder_counts(log)
+        assert counts.get("incomplete_rows", 0) >= inside
+        stop = events(log, "stop")[-1]
+        longest_gap_s = max_gap_s(log)
+    report(Outcome(
+        fault=f"bit errors {ber:g}/byte", link="CAN (virtual)", order=12 + int(ber > 1e-4),
+        injected=f"{inj['frames_corrupted']} CAN frames corrupted, lost on the bus ({corrupted_rows} row frames)",
+        detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped; {stop['gaps']} gap events "
+                 f"({inside} rows); 0 damaged rows stored",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
+        extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside,
+               "not_recorded_after_last": s.summary["rows_sent"] - 1 - int(seq[-1]),
+               "note": "rows queued behind the STOP_STREAM acknowledgement are not recorded on CAN"}))
+
+
+DROP_RATE, DUPLICATE_RATE = 0.01, 0.01
+
+
+def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path):
+    s = serial_session(serial_scene, tmp_path, ["--drop-rate", str(DROP_RATE), "--duplicate-rate", str(DUPLICATE_RATE),
+                                                "--fault-seed", "7", "--batch-ms", "10"], ["--duration", "10"])
+    completed(s)
+    inj = s.summary["injected"]
+    assert inj["by_class"]["stream"]["frames_dropped"] > 3 and inj["by_class"]["stream"]["frames_duplicated"] > 3
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene)
+        seq = stored(log)
+        lead, inside, _ = account(seq, log)
+        trail = s.summary["rows_sent"] - 1 - int(seq[-1])
+        assert s.summary["rows_sent"] - n == lead + inside + trail == inj["sample_rows_dropped"]
+        assert duplicate_rows(log) == inj["sample_rows_duplicated"]  # every repeat removed, counted
+        assert decoder_counts(log) == {}  # nothing was damaged
+        stop = events(log, "stop")[-1]
+        longest_gap_s, removed = max_gap_s(log), duplicate_rows(log)
+    report(Outcome(
+        fault=f"dropped + duplicated frames ({DROP_RATE:g} + {DUPLICATE_RATE:g}/frame)", link="serial (pty)", order=20,
+        injected=f"{inj['frames_dropped']} frames dropped ({inj['sample_rows_dropped']} rows), "
+                 f"{inj['frames_duplicated']} duplicated ({inj['sample_rows_duplicated']} rows)",
+        detected=f"{stop['gaps']} gap events ({inside} rows); {removed} repeated rows removed",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery=f"next frame (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
+        extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside, "lost_after_last": trail}))
+
+
+def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
+    s = can_session(can_scene, tmp_path, FaultConfig(drop_rate=DROP_RATE / 4, duplicate_rate=DUPLICATE_RATE / 4, seed=3),
+                    ["--duration", "3"], "fault-dropdup")
+    completed(s)
+    inj = s.summary["injected"]
+    stream = inj["by_class"]["stream"]
+    assert stream["frames_dropped"] > 3 and stream["frames_duplicated"] > 3
+    with LogReader(s.log) as log:
+        n = check_rows(log, can_scene, can=True)
+        seq = stored(log)
+        lead, inside, _ = account(seq, log)
+        assert math.ceil(stream["frames_dropped"] / 4) <= lead + inside <= stream["frames_dropped"]
+        counts = decoder_counts(log)
+        assert counts.get("duplicate_frames", 0) == stream["frames_duplicated"]  # every repeat seen and dropped
+        stop = events(log, "stop")[-1]
+        longest_gap_s = max_gap_s(log)
+    report(Outcome(
+        fault=f"dropped + duplicated frames ({DROP_RATE / 4:g} + {DUPLICATE_RATE / 4:g}/CAN frame)", link="CAN (virtual)",
+        order=21,
+        injected=f"{inj['frames_dropped']} CAN frames dropped ({stream['frames_dropped']} row frames), "
+                 f"{inj['frames_duplicated']} duplicated ({stream['frames_duplicated']} row frames)",
+        detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped, {stop['gaps']} gap events ({inside} rows); "
+                 f"{counts.get('duplicate_frames', 0)} repeated frames removed",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
+        extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside}))
