@@ -2,6 +2,11 @@
 the rows accumulates, per block and disc, the sums the least-squares fit needs (cos n theta,
 sin n theta, y, y cos theta, ...) and the per-row features (travelled and signed angle, lost
 samples, saturated readings). Windows are then whole blocks, so no per-row state is kept.
+
+The reading y is fitted with its centripetal term removed sample by sample: y + r w^2, w the
+measured disc rate of that row, so a disc rate that changes within a turn (once-per-revolution
+ripple) does not reach the cos and sin coefficients; the block sums of r w^2 are kept to add it
+back into the DC level.
 """
 from __future__ import annotations
 
@@ -15,17 +20,20 @@ from .trig import sincos
 
 TWO_PI = 2.0 * math.pi
 PI = math.pi
+CENTRIPETAL = 3
+"""The `y` code of the block sum of r w^2 (the centripetal term removed from each reading)."""
 
 
 def base_layout(harmonics_2w: bool) -> list:
     """Per-disc block sums: (kind, n, y) with kind 0 = cos n theta, 1 = sin n theta, y the power of
-    the reading it is multiplied by. The row count is kept separately."""
+    the (centripetal-free) reading it is multiplied by, y = CENTRIPETAL for the removed term r w^2.
+    The row count is kept separately."""
     nh = 4 if harmonics_2w else 2
     out = [(kind, n, 0) for n in range(1, nh + 1) for kind in (0, 1)]
     out += [(0, 0, 1), (0, 1, 1), (1, 1, 1)]
     if harmonics_2w:
         out += [(0, 2, 1), (1, 2, 1)]
-    out.append((0, 0, 2))
+    out += [(0, 0, 2), (0, 0, CENTRIPETAL)]
     return out
 
 
@@ -39,13 +47,14 @@ def block_rows(odr_hz: float, max_rate_rad_s: float) -> int:
 
 
 @numba.njit(cache=True)
-def _disc_pass(d, t, angle, accel, abs0, block, sat_level, h2, started, sf, si, part,
+def _disc_pass(d, t, angle, accel, rate, radius, abs0, block, sat_level, h2, started, sf, si, part,
                out_sum, out_psi, out_phi, out_sat):
     """One disc's features and block sums over the new rows (accumulators in registers)."""
     theta_prev, phi, psi = sf[1 + d], sf[4 + d], sf[7 + d]
-    sat = si[5 + d]
+    w_last = sf[14 + d]
+    sat = si[7 + d]
     p = part[d]
-    a0, a1, a2, a3, a4, a5, a6, a7 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     nb = 0
     left = block - abs0 % block  # rows until the open block is complete
     for i in range(t.shape[0]):
@@ -62,25 +71,30 @@ def _disc_pass(d, t, angle, accel, abs0, block, sat_level, h2, started, sf, si, 
             phi = th
             psi = 0.0
         theta_prev = th
-        y = accel[i, d]
-        if abs(y) >= sat_level:
+        if np.isfinite(rate[i, d]):  # a link that has no rate yet: the last one known (0 before any)
+            w_last = rate[i, d]
+        raw = accel[i, d]
+        if abs(raw) >= sat_level:
             sat += 1
+        cen = radius * w_last * w_last
+        y = raw + cen
+        a8 += cen
         s1, c1 = sincos(th)
         c2 = (c1 - s1) * (c1 + s1)
         s2 = 2.0 * c1 * s1
         if h2:
             c3 = c2 * c1 - s2 * s1
             s3 = s2 * c1 + c2 * s1
-            p[8] += c3
-            p[9] += s3
-            p[10] += c2 * c2 - s2 * s2
-            p[11] += 2.0 * c2 * s2
-            p[12] += y
-            p[13] += y * c1
-            p[14] += y * s1
-            p[15] += y * c2
-            p[16] += y * s2
-            p[17] += y * y
+            p[9] += c3
+            p[10] += s3
+            p[11] += c2 * c2 - s2 * s2
+            p[12] += 2.0 * c2 * s2
+            p[13] += y
+            p[14] += y * c1
+            p[15] += y * s1
+            p[16] += y * c2
+            p[17] += y * s2
+            p[18] += y * y
         else:
             a4 += y
             a5 += y * c1
@@ -97,50 +111,74 @@ def _disc_pass(d, t, angle, accel, abs0, block, sat_level, h2, started, sf, si, 
             o[0], o[1], o[2], o[3] = a0, a1, a2, a3
             a0 = a1 = a2 = a3 = 0.0
             if h2:
-                for k in range(8, 18):
-                    o[k - 4] = p[k]
+                for k in range(9, 19):
+                    o[k - 5] = p[k]
                     p[k] = 0.0
+                o[14] = a8
             else:
-                o[4], o[5], o[6], o[7] = a4, a5, a6, a7
+                o[4], o[5], o[6], o[7], o[8] = a4, a5, a6, a7, a8
                 a4 = a5 = a6 = a7 = 0.0
+            a8 = 0.0
             out_psi[nb, d] = psi
             out_phi[nb, d] = phi
             out_sat[nb, d] = sat
             sat = 0
             nb += 1
-    p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7] = a0, a1, a2, a3, a4, a5, a6, a7
+    p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8] = a0, a1, a2, a3, a4, a5, a6, a7, a8
     sf[1 + d], sf[4 + d], sf[7 + d] = theta_prev, phi, psi
-    si[5 + d] = sat
+    sf[14 + d] = w_last
+    si[7 + d] = sat
 
 
 @numba.njit(cache=True)
-def accumulate(t, seq, angle, accel, abs0, block, sat_level, max_gap_s, h2, sf, si, part,
-               out_sum, out_t, out_n, out_gap, out_psi, out_phi, out_sat):
+def accumulate(t, seq, angle, accel, rate, radius, abs0, block, sat_level, max_gap_s, odr_hz, h2, sf, si, part,
+               out_sum, out_t, out_n, out_gap, out_gap_s, out_psi, out_phi, out_sat):
     """Fold new rows into blocks; returns the number of blocks completed (written to out_*).
 
-    Carried state: sf = [t_prev, theta_prev x3, phi x3, psi x3, sum t, first t]; si = [started, seq_prev,
-    rows, gaps, gap at first row, saturated x3]; part (3, 18) the open block's sums (with the
-    2 theta terms in slots 8..17 while open). Per block: out_sum (3, nbase), out_t = [mean, first,
-    last] time, out_n rows, out_gap = [gaps after its first row, gap at its first row],
-    out_psi / out_phi at its last row, out_sat counts.
+    A step between rows is a gap when the sequence number does not advance by one or the time
+    step is not in (0, max_gap_s]. It is broken (the data cannot be trusted across it) when the
+    sequence number or the time does not increase; otherwise its samples are lost: seq jump - 1 of
+    them, or as many as the time step says (at odr_hz > 0), at least one.
+
+    Carried state: sf = [t_prev, theta_prev x3, phi x3, psi x3, sum t, first t, longest gap,
+    gap at first row, last finite rate x3]; si = [started, seq_prev, rows, broken, broken at first
+    row, lost, lost at first row, saturated x3]; part (3, 19) the open block's sums (with the
+    2 theta terms in slots 9..18 while open). Per block: out_sum (3, nbase), out_t = [mean, first,
+    last] time, out_n rows, out_gap = [broken steps after its first row, broken step into its first
+    row, samples lost after its first row, samples lost before its first row], out_gap_s = [longest
+    gap after its first row, gap before its first row] (s, 0 where none), out_psi / out_phi at its
+    last row, out_sat counts.
     """
     started = si[0] != 0
     for d in range(3):
-        _disc_pass(d, t, angle, accel, abs0, block, sat_level, h2, started, sf, si, part,
+        _disc_pass(d, t, angle, accel, rate, radius[d], abs0, block, sat_level, h2, started, sf, si, part,
                    out_sum, out_psi, out_phi, out_sat)
     nb = 0
     left = block - abs0 % block
     for i in range(t.shape[0]):
-        gap = 0
+        broken = 0
+        lost = 0
+        gap_s = 0.0
         if si[0]:
             dt = t[i] - sf[0]
-            if seq[i] - si[1] != 1 or not (dt > 0.0) or dt > max_gap_s:
-                gap = 1
+            ds = seq[i] - si[1]
+            if ds <= 0 or not (dt > 0.0):
+                broken = 1
+            elif ds != 1 or dt > max_gap_s:
+                lost = ds - 1
+                if odr_hz > 0.0:
+                    lost = max(lost, int(dt * odr_hz + 0.5) - 1)
+                lost = max(lost, 1)
+                gap_s = dt
         if si[2] == 0:
             sf[11] = t[i]
-            si[4] = gap
-        elif gap:
-            si[3] += 1
+            sf[13] = gap_s
+            si[4] = broken
+            si[6] = lost
+        else:
+            si[3] += broken
+            si[5] += lost
+            sf[12] = max(sf[12], gap_s)
         si[2] += 1
         sf[10] += t[i]
         si[0] = 1
@@ -156,9 +194,15 @@ def accumulate(t, seq, angle, accel, abs0, block, sat_level, max_gap_s, h2, sf, 
             out_t[nb, 2] = t[i]
             out_gap[nb, 0] = si[3]
             out_gap[nb, 1] = si[4]
+            out_gap[nb, 2] = si[5]
+            out_gap[nb, 3] = si[6]
+            out_gap_s[nb, 0] = sf[12]
+            out_gap_s[nb, 1] = sf[13]
             si[2] = 0
             si[3] = 0
+            si[5] = 0
             sf[10] = 0.0
+            sf[12] = 0.0
             nb += 1
     return nb
 
@@ -170,15 +214,16 @@ class BlockHistory:
     appending costs O(new blocks), not O(history).
     """
 
-    _FIELDS = ("t", "n", "gap", "psi", "phi", "satc", "gapc", "terms", "anchor")
+    _FIELDS = ("t", "n", "gap", "gap_s", "psi", "phi", "satc", "brokenc", "lostc", "terms", "anchor")
 
     def __init__(self, keep_s: float, nbase: int, nterm: int):
         self.keep_s = keep_s
         self.b0 = 0
         """Block number (since the stream start) of row 0 of the arrays."""
-        self._buf = {"t": np.empty((16, 3)), "n": np.empty(16, np.int64), "gap": np.empty((16, 2), np.int64),
-                     "psi": np.empty((16, 3)), "phi": np.empty((16, 3)), "satc": np.empty((16, 3), np.int64),
-                     "gapc": np.empty(16, np.int64), "terms": np.empty((16, 3, nterm)), "anchor": np.empty(16)}
+        self._buf = {"t": np.empty((16, 3)), "n": np.empty(16, np.int64), "gap": np.empty((16, 4), np.int64),
+                     "gap_s": np.empty((16, 2)), "psi": np.empty((16, 3)), "phi": np.empty((16, 3)),
+                     "satc": np.empty((16, 3), np.int64), "brokenc": np.empty(16, np.int64),
+                     "lostc": np.empty(16, np.int64), "terms": np.empty((16, 3, nterm)), "anchor": np.empty(16)}
         self._lo = 0
         self._hi = 0
         self._views()
@@ -194,11 +239,13 @@ class BlockHistory:
     def at_stream_start(self) -> bool:
         return self.b0 == 0
 
-    def append(self, t, n, gap, psi, phi, sat, terms, anchor) -> None:
-        """Add completed blocks; `sat` are their saturated-reading counts (kept as running counts)."""
+    def append(self, t, n, gap, gap_s, psi, phi, sat, terms, anchor) -> None:
+        """Add completed blocks; `sat` are their saturated-reading counts, `gap` their broken steps
+        and lost samples (both also kept as running counts over every step)."""
         k = len(n)
         last_sat = self.satc[-1] if len(self) else np.zeros(3, np.int64)
-        last_gap = self.gapc[-1] if len(self) else 0
+        last_broken = self.brokenc[-1] if len(self) else 0
+        last_lost = self.lostc[-1] if len(self) else 0
         size = len(self)
         cap = len(self._buf["n"])
         if self._hi + k > cap:
@@ -213,10 +260,12 @@ class BlockHistory:
         b["t"][lo:hi] = t
         b["n"][lo:hi] = n
         b["gap"][lo:hi] = gap
+        b["gap_s"][lo:hi] = gap_s
         b["psi"][lo:hi] = psi
         b["phi"][lo:hi] = phi
         b["satc"][lo:hi] = last_sat + np.cumsum(sat, axis=0)
-        b["gapc"][lo:hi] = last_gap + np.cumsum(gap[:, 0])
+        b["brokenc"][lo:hi] = last_broken + np.cumsum(gap[:, 0] + gap[:, 1])
+        b["lostc"][lo:hi] = last_lost + np.cumsum(gap[:, 2] + gap[:, 3])
         b["terms"][lo:hi] = terms
         b["anchor"][lo:hi] = anchor
         self._hi = hi
@@ -261,9 +310,19 @@ def _count(a, d, hi, x, strict):
 
 
 @numba.njit(cache=True)
-def _windows(t, psi, phi, satc, gap_all, gap_first, be, young_stream, turns, max_window_s, min_rate, tol, slack,
-             bs_out, flags_out, rate_out):
+def _longest_gap_s(gap_s, bs, e):
+    """Longest time step between consecutive rows of blocks bs..e (0 if none is a gap)."""
+    g = gap_s[bs, 0]
+    for j in range(bs + 1, e + 1):
+        g = max(g, gap_s[j, 0], gap_s[j, 1])
+    return g
+
+
+@numba.njit(cache=True)
+def _windows(t, n, psi, phi, satc, brokenc, lostc, gap, gap_s, be, young_stream, turns, max_window_s, min_rate, tol,
+             slack, max_lost_fraction, max_gap_rad, bs_out, flags_out, rate_out):
     nb = t.shape[0]
+    ncum = np.cumsum(n)
     for m in range(be.shape[0]):
         e = be[m]
         te = t[e, 2]
@@ -297,8 +356,14 @@ def _windows(t, psi, phi, satc, gap_all, gap_first, be, young_stream, turns, max
                 if abs(w1 - w2) > tol * abs(w):
                     f |= _NOT_AT_SPEED
                 bs = min(c + 1, e)
-                if gap_all[e] - gap_all[c] - gap_first[bs] > 0:
+                # steps between the window's rows: those into blocks bs+1..e and inside blocks bs..e
+                if brokenc[e] - brokenc[c] - gap[bs, 1] > 0:
                     f |= _GAP
+                lost = lostc[e] - lostc[c] - gap[bs, 3]
+                if lost > 0:
+                    rows = ncum[e] - ncum[c]
+                    if lost > max_lost_fraction * (rows + lost) or _longest_gap_s(gap_s, bs, e) * abs(w) > max_gap_rad:
+                        f |= _GAP
                 if satc[e, d] - satc[c, d] > 0:
                     f |= _SATURATED
             bs_out[m, d] = min(c + 1, e)
@@ -307,20 +372,33 @@ def _windows(t, psi, phi, satc, gap_all, gap_first, be, young_stream, turns, max
 
 
 def turn_windows(bh: BlockHistory, be: np.ndarray, turns: int, max_window_s: float, min_rate_rad_s: float,
-                 rate_tolerance: float, reversal_slack_rad: float):
+                 rate_tolerance: float, reversal_slack_rad: float, max_lost_fraction: float, max_gap_turns: float):
     """Windows of whole blocks ending with block `be` (M,) that travel closest to `turns` turns.
 
     Returns (bs (M, 3) first block, flags (M, 3) uint32, rate (M, 3) signed mean disc rate over
     the window from the encoder angles, NaN where flagged). The window starts after block c = bs
-    - 1; it is not searched back further than max_window_s.
+    - 1; it is not searched back further than max_window_s. Lost samples inside a window are GAP
+    only beyond `max_lost_fraction` of its samples or in a gap longer than `max_gap_turns` turns
+    of the disc; a broken step (sequence number or time not increasing) always is.
     """
     m = len(be)
     bs = np.zeros((m, 3), np.int64)
     flags = np.zeros((m, 3), np.uint32)
     rate = np.full((m, 3), np.nan)
     if m:
-        gap_first = np.ascontiguousarray(bh.gap[:, 1])
-        _windows(bh.t, bh.psi, bh.phi, bh.satc, bh.gapc + np.cumsum(gap_first), gap_first,
+        _windows(bh.t, bh.n, bh.psi, bh.phi, bh.satc, bh.brokenc, bh.lostc, bh.gap, bh.gap_s,
                  np.ascontiguousarray(be, np.int64), bh.at_stream_start, turns, max_window_s, min_rate_rad_s,
-                 rate_tolerance, reversal_slack_rad, bs, flags, rate)
+                 rate_tolerance, reversal_slack_rad, max_lost_fraction, TWO_PI * max_gap_turns, bs, flags, rate)
     return bs, flags, rate
+
+
+def in_gap(bh: BlockHistory, be: np.ndarray, t_out: np.ndarray, rate: np.ndarray, max_gap_turns: float) -> np.ndarray:
+    """(M, 3) True where the output instant t_out falls between block be and a next block that
+    starts after a gap that is broken or longer than `max_gap_turns` turns of the disc."""
+    nxt = np.minimum(be + 1, len(bh) - 1)
+    after = (t_out > bh.t[be, 2]) & (nxt > be)
+    broken = bh.gap[nxt, 1] > 0
+    with np.errstate(invalid="ignore"):
+        long = bh.gap_s[nxt, 1][:, None] * np.abs(rate) > TWO_PI * max_gap_turns
+    lost = (bh.gap[nxt, 3] > 0)[:, None] & (long | ~np.isfinite(rate))
+    return after[:, None] & (broken[:, None] | lost)

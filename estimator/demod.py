@@ -1,11 +1,15 @@
 """`demod`: least-squares demodulation of every disc over a sliding window of whole turns.
 
-Each disc's readings in the window are fitted with [cos theta, sin theta, 1] (by default plus the
+Each disc's readings in the window, less the centripetal term r w^2 of each sample's measured
+disc rate (so once-per-revolution speed ripple does not reach the coefficients; the removed level
+is added back into the DC term), are fitted with [cos theta, sin theta, 1] (by default plus the
 trend terms tau cos theta, tau sin theta, tau; optionally cos 2 theta, sin 2 theta) at the
 measured encoder angles; the two discs that see a body axis are fused with inverse-variance
 weights. Output at the grid times k / rate_hz; each estimate refers to the middle of its window.
 Windows are whole blocks of rows (a sixteenth of a turn at the rig's top rate), so a window of K
-turns is K turns to within one block. The DC term feeds the rate-from-DC model.
+turns is K turns to within one block. The fit needs no evenly spaced samples: a window with a few
+lost samples stays valid (`max_lost_fraction`, `max_gap_turns`). The DC term feeds the
+rate-from-DC model.
 """
 from __future__ import annotations
 
@@ -45,6 +49,12 @@ class DemodParams(ValidityParams, RateParams):
               "of ~20 in variance)")
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
+    max_lost_fraction: float = param(
+        0.05, "a window stays valid with up to this fraction of its samples lost (the fit needs no evenly "
+              "spaced samples); beyond it GAP (0: any lost sample)", ge=0, lt=1)
+    max_gap_turns: float = param(
+        0.25, "longest gap between consecutive samples inside a valid window, in turns of the disc; a "
+              "longer one is GAP", gt=0, le=0.5)
 
 
 class DemodEstimator(Estimator):
@@ -63,9 +73,10 @@ class DemodEstimator(Estimator):
         n_t = len(self._design.term_k)
         self._bh = blocks.BlockHistory(self.max_window_s, self._nbase, n_t)
         self._rows = 0
-        self._sf = np.zeros(12)
-        self._si = np.zeros(8, np.int64)
-        self._part = np.zeros((3, 18))
+        self._sf = np.zeros(17)
+        self._si = np.zeros(10, np.int64)
+        self._part = np.zeros((3, 19))
+        self._radius = np.asarray(rig.radius_m, np.float64)
         self._acc = np.zeros((3, n_t))
         self._anchor = np.zeros(1)
         self._slack = REVERSAL_SLACK_COUNTS * 2.0 * math.pi / rig.encoder_cpr
@@ -82,14 +93,17 @@ class DemodEstimator(Estimator):
         out_sum = np.empty((cap, 3, self._nbase))
         out_t = np.empty((cap, 3))
         out_n = np.empty(cap, np.int64)
-        out_gap = np.empty((cap, 2), np.int64)
+        out_gap = np.empty((cap, 4), np.int64)
+        out_gap_s = np.empty((cap, 2))
         out_psi, out_phi = np.empty((cap, 3)), np.empty((cap, 3))
         out_sat = np.empty((cap, 3), np.int64)
         nb = blocks.accumulate(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.seq, np.int64),
                                np.ascontiguousarray(batch.angle_rad, np.float64),
-                               np.ascontiguousarray(batch.accel_m_s2, np.float64), self._rows, self.block,
-                               p.saturation_level_m_s2(self.rig), self._gap_s, p.harmonics_2w, self._sf, self._si,
-                               self._part, out_sum, out_t, out_n, out_gap, out_psi, out_phi, out_sat)
+                               np.ascontiguousarray(batch.accel_m_s2, np.float64),
+                               np.ascontiguousarray(batch.disc_rate_rad_s, np.float64), self._radius, self._rows,
+                               self.block, p.saturation_level_m_s2(self.rig), self._gap_s, float(self.rig.odr_hz),
+                               p.harmonics_2w, self._sf, self._si, self._part, out_sum, out_t, out_n, out_gap,
+                               out_gap_s, out_psi, out_phi, out_sat)
         if self._rows == 0:
             self._grid.take(float(batch.t_s[0]), -math.inf)
             # until a window is full, label estimates half a nominal window back, so t_s is monotonic
@@ -104,7 +118,8 @@ class DemodEstimator(Estimator):
         anchors = np.empty(nb)
         lsq.block_terms(out_sum[:nb], out_n[:nb].astype(np.float64), out_t[:nb, 0], bh.b0 + len(bh), SUPERBLOCK,
                         self._acc, self._anchor, self._design.term_k, self._src, terms, anchors)
-        bh.append(out_t[:nb], out_n[:nb], out_gap[:nb], out_psi[:nb], out_phi[:nb], out_sat[:nb], terms, anchors)
+        bh.append(out_t[:nb], out_n[:nb], out_gap[:nb], out_gap_s[:nb], out_psi[:nb], out_phi[:nb], out_sat[:nb],
+                  terms, anchors)
         out = self._estimate(self._grid.take(None, float(bh.t[-1, 2])))
         bh.trim()
         return out
@@ -125,11 +140,10 @@ class DemodEstimator(Estimator):
             flags, rate = np.full((m, 3), bit(Invalid.TOO_FEW_SAMPLES), np.uint32), np.full((m, 3), np.nan)
         else:
             bs, flags, rate = blocks.turn_windows(bh, be, p.window_turns, self.max_window_s, p.min_rate_rad_s,
-                                                  p.rate_tolerance, self._slack)
+                                                  p.rate_tolerance, self._slack, p.max_lost_fraction, p.max_gap_turns)
+            # an output instant inside lost samples (more than a window may hold)
+            flags[blocks.in_gap(bh, be, t_out, rate, p.max_gap_turns)] |= bit(Invalid.GAP)
         flags[early] |= bit(Invalid.TOO_FEW_SAMPLES)
-        # an output instant inside lost samples: between block be and a next block that starts after a gap
-        nxt = np.minimum(be + 1, len(bh) - 1)
-        flags[(t_out > bh.t[be, 2]) & (bh.gap[nxt, 1] > 0) & (nxt > be)] |= bit(Invalid.GAP)
         usable = flags == 0
         tc = 0.5 * (bh.t[bs, 1] + bh.t[be, 2][:, None])
         sums = np.empty((m, 3, len(dz.term_k)))
@@ -153,7 +167,7 @@ class DemodEstimator(Estimator):
         self._last_half_s = half[-1]
         t_s = np.where(n_used > 0, mid, np.where(np.isfinite(half), t_out - half, t_out))
         reason = np.bitwise_or.reduce(flags, axis=1).astype(np.uint32)
-        dc = coef[:, :, 2]
+        dc = coef[:, :, 2] - lsq.removed_level(sums, dz.level_idx)
         omega, rate_reason = self._rate.process(t_s, dc, rate, usable, var[:, :, 2])
         valid = np.isfinite(accel).all(axis=1)
         return Estimates(t_s, accel, omega, valid, reason | rate_reason, dc)

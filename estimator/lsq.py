@@ -8,6 +8,9 @@ Basis at the measured angle theta, with tau = time from the window's middle:
                                                 linearly across the window (without it dA/dt leaks
                                                 into the DC level as much as |dA/dt| / w, and a
                                                 changing DC level - spin-up, drift - into A)
+The reading fitted is y + r w^2 (the centripetal term removed per sample with the measured disc
+rate); the removed level is fitted on [1, tau] alone (it has no cos or sin content to speak of)
+and subtracted from the constant again, so the DC level keeps its physical meaning.
 The normal equations need sums over the window of tau^k times products of these (expanded into
 cos n theta, sin n theta) and of y times each basis function. Within a block tau is the block's
 mean time (so the trend terms are steps one block long, a sixteenth of a turn: the fit is exact
@@ -21,6 +24,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+
+from .blocks import CENTRIPETAL, base_layout
 
 
 # a trig factor is (kind, n): kind 0 = cos n theta, 1 = sin n theta; (0, 0) is the constant 1
@@ -76,6 +81,9 @@ class Design:
     """(p, p, L) the normal matrix entry (i, j) = sum of coef * term over the L slots (idx -1 unused)."""
     rhs_idx: np.ndarray
     yy_idx: int
+    level_idx: np.ndarray
+    """Terms of the removed centripetal level's fit on [1, tau] (tau only with `trend`): sums of 1,
+    tau, tau^2, r w^2, tau r w^2 (-1 where not in the design)."""
 
 
 def make_design(harmonics_2w: bool, trend: bool) -> Design:
@@ -104,6 +112,9 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
                 gram[i][j].append((c, term(ki + kj, f, 0)))
     rhs = [term(k, f, 1) for k, f in basis]
     yy = term(0, (0, 0), 2)
+    level = [term(0, (0, 0), 0), -1, -1, term(0, (0, 0), CENTRIPETAL), -1]
+    if trend:
+        level = [level[0], term(1, (0, 0), 0), term(2, (0, 0), 0), level[3], term(1, (0, 0), CENTRIPETAL)]
     order = sorted(terms, key=terms.get)
     n_t = len(order)
     lower = -np.ones((n_t, 2), np.int64)
@@ -124,13 +135,12 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
                   np.array([f[0] for _, f, _ in order], np.int64),
                   np.array([f[1] for _, f, _ in order], np.int64),
                   np.array([y for _, _, y in order], np.int64),
-                  lower, gcoef, gidx, np.array(rhs, np.int64), yy)
+                  lower, gcoef, gidx, np.array(rhs, np.int64), yy, np.array(level, np.int64))
 
 
 def term_sources(design: "Design", harmonics_2w: bool) -> np.ndarray:
     """For each running-sum term, the index of the per-block base sum it weights by tau^k (-1: the
     row count)."""
-    from .blocks import base_layout
 
     layout = {key: i for i, key in enumerate(base_layout(harmonics_2w))}
     out = []
@@ -282,3 +292,16 @@ def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
                 coef[m, d, k] = acc
                 var[m, d, k] = s2n * acc2
             ok[m, d] = True
+
+
+def removed_level(sums: np.ndarray, level_idx: np.ndarray) -> np.ndarray:
+    """(M, 3) the removed centripetal term r w^2 at the window's middle: its least-squares fit on
+    [1, tau] (on [1] without the trend terms) from the window sums (M, 3, T)."""
+    n = sums[:, :, level_idx[0]]
+    q = sums[:, :, level_idx[3]]
+    if level_idx[1] < 0:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return q / n
+    st, stt, sq = sums[:, :, level_idx[1]], sums[:, :, level_idx[2]], sums[:, :, level_idx[4]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (q * stt - st * sq) / (n * stt - st * st)

@@ -202,3 +202,22 @@ def test_estimates_concat_and_shape_checks():
     with pytest.raises(ValueError):
         Estimates(np.zeros(2), np.zeros((3, 3)), np.zeros((2, 3)), np.zeros(2, bool), np.zeros(2, np.uint32))
     assert len(Estimates.concat([])) == 0
+
+
+@pytest.mark.parametrize("params", [dict(), dict(trend=False), dict(harmonics_2w=True)])
+def test_demod_removes_the_centripetal_term_of_each_samples_measured_rate(params):
+    """Once-per-revolution ripple w (1 + eps sin theta) puts -2 eps r w^2 sin theta into each reading
+    (0.05 m/s^2 at eps = 1e-3): with r w_i^2 removed per sample at the measured rate nothing of it
+    reaches the acceleration, and the DC level is still b - r <w^2> = b - r w^2 (1 + eps^2 / 2)."""
+    t = np.arange(12000) / 4000.0
+    w0, eps = np.array([100.0, -90.0, 120.0]), 1e-3
+    phase = np.array([0.3, 1.1, 2.0])
+    rates = w0 * (1.0 + eps * np.sin(np.outer(t, w0) + phase))
+    b = synthetic(t, rates=rates, accel=ACCEL, bias=(0.2, -0.5, 0.5), phase=phase)
+    e = run("demod", b, **params)
+    ok = e.valid
+    assert ok.sum() > 200
+    np.testing.assert_allclose(e.accel_m_s2[ok], np.broadcast_to(ACCEL, (ok.sum(), 3)), atol=1e-9)
+    dc = np.array([0.2, -0.5, 0.5]) - R_M * w0 ** 2 * (1.0 + eps ** 2 / 2)
+    full = e.t_s > 0.5
+    np.testing.assert_allclose(e.dc_m_s2[full], np.broadcast_to(dc, (full.sum(), 3)), atol=1e-3)

@@ -95,3 +95,36 @@ def test_reversal_transients_are_flagged():
     near = np.min(np.abs(est.t_s[:, None] - t_rev[None, :]), axis=1)
     assert np.all(near[rev] < 0.15) and all(rev[np.abs(est.t_s - tr) < 0.05].all() for tr in t_rev)
     assert np.isnan(est.accel_m_s2[rev]).all()
+
+
+def _cut(block, t0_s: float, rows: int) -> SampleBatch:
+    """The samples with `rows` consecutive rows from t0_s on lost (a sequence-number jump)."""
+    s = block.samples
+    i0 = int(np.searchsorted(s.t_s, t0_s))
+    keep = np.ones(len(s), bool)
+    keep[i0:i0 + rows] = False
+    return SampleBatch(s.t_s[keep], s.accel_m_s2[keep], s.angle_rad[keep], s.disc_rate_rad_s[keep], s.seq[keep])
+
+
+@pytest.mark.parametrize("rows, flagged", [(1, False), (50, False), (70, True)])
+def test_demod_tolerates_a_gap_shorter_than_a_quarter_turn(rows, flagged):
+    """8-turn windows of 2011 samples at 100 rad/s and 4 kHz: a quarter turn is 62.8 samples. A run
+    of 50 lost samples (1.25 rad, 2.5 % of a window) leaves every window valid and accurate; 70 (1.75
+    rad, 3.5 %) is over a quarter turn: the windows that hold it are GAP, the others valid."""
+    rig, block = simulate_modified("white-noise-4k", 6.0, sensors={"noise_var_m2_s4": 1e-4})
+    cut = _cut(block, 3.0, rows)
+    est = run("demod", rig, cut, window_turns=8)
+    late = est.t_s > 1.0
+    gap = (est.reason & Invalid.GAP) != 0
+    span_s = 8 * 2 * np.pi / 100.0
+    near = np.abs(est.t_s - 3.0) < 0.5 * span_s - 0.02
+    if flagged:
+        assert gap[near].all() and not est.valid[near].any()
+        assert np.all(np.abs(est.t_s[gap] - 3.0) < 0.5 * span_s + 0.02)
+    else:
+        assert not gap.any() and est.valid[late].all()
+    err = _accel_errors(est, block)[late & est.valid]
+    assert np.abs(err).max() < TOLERANCE["demod"]
+    # max_lost_fraction = 0: any lost sample makes its windows GAP
+    strict = run("demod", rig, cut, window_turns=8, max_lost_fraction=0.0)
+    assert ((strict.reason[near] & Invalid.GAP) != 0).all()

@@ -7,6 +7,8 @@ they enter the 0.98 full-scale margin at r w^2 / FS = 0.98 - g / FS; a disc belo
 the kalman filter over 10^6 steps is tests/test_estimator_kalman.py.)"""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -118,15 +120,25 @@ def test_a_slow_disc_is_used_above_min_rate_and_stopped_below_it(method):
     assert valid > 0.95 and rms(err) < 1.5 * FLOOR[method]
 
 
-def test_demod_flags_every_window_with_a_lost_sample_and_kalman_predicts_across():
-    """Random losses with seq gaps: demod's window holds N = 4 turns x 251 samples, so at p = 1e-5
-    nearly all windows are whole and at p = 1e-2 none is (GAP); kalman stays valid and accurate."""
-    run, est, _ = _run("demod", "drops", 1e-5)
-    err, valid = scored(est, run)
-    assert valid > 0.95 and rms(err) < FLOOR["demod"]
-    _, est, late = _run("demod", "drops", 1e-2)
+@pytest.mark.parametrize("cond, flagged_at", [("drops", 0.1), ("hidden_drops", 0.3)])
+def test_demod_keeps_windows_with_a_few_lost_samples_and_kalman_predicts_across(cond, flagged_at):
+    """Random losses (seq gaps, or only the timestamps showing them): the least-squares fit needs no
+    evenly spaced samples, so with up to 5 % of a window's samples lost (default max_lost_fraction)
+    demod stays valid at the accuracy of the whole data, its N = 4 turns x 251 samples less the lost
+    ones (at p = 3e-3 a window of 1005 samples is whole only 5 % of the time). At p = 0.1 every
+    window has lost more than 5 % (GAP); a single sample lost without a seq gap leaves a step of two
+    sample periods, within max_gap_s (2.5 periods, as timing jitter), so hidden losses are counted
+    only from two in a row: GAP at p = 0.3. kalman stays valid and accurate."""
+    run, whole, _ = _run("demod", cond, 0.0)
+    floor = rms(scored(whole, run)[0])
+    for p in (1e-5, 7e-4, 3e-3, 1e-2, 3e-2):
+        run, est, late = _run("demod", cond, p)
+        err, valid = scored(est, run)
+        assert valid == 1.0 and rms(err) < floor / math.sqrt(1.0 - p) * 1.05, (p, valid, rms(err), floor)
+        assert not (est.reason[late] & Invalid.GAP).any()
+    _, est, late = _run("demod", cond, flagged_at)
     assert not est.valid[late].any() and (est.reason[late] & Invalid.GAP).all()
-    run, est, late = _run("kalman", "drops", 0.1)
+    run, est, late = _run("kalman", cond, 0.1)
     err, valid = scored(est, run)
     assert (est.reason[late] & Invalid.GAP).any() and valid > 0.95 and rms(err) < FLOOR["kalman"]
 
@@ -146,10 +158,13 @@ def test_quarter_turn_flags_ripple_that_moves_its_dc_level():
     assert not est.valid[late].any() and (est.reason[late] & Invalid.NOT_AT_SPEED).all()
 
 
-@pytest.mark.xfail(strict=True, reason="demod neither cancels nor flags once-per-revolution ripple: eps adds "
-                   "2 eps r w^2 sin theta to each reading, eps r w^2 per axis (0.15 m/s^2 at eps = 3e-3)")
-def test_demod_cancels_or_flags_disc_speed_ripple():
-    eps = 3e-3
+@pytest.mark.parametrize("eps", [1e-4, 3e-3, 0.01])
+def test_demod_cancels_disc_speed_ripple(eps):
+    """Ripple eps of the disc rate adds -2 eps r w^2 sin theta to each reading (eps r w^2 per axis,
+    as much as the floor at eps = 1e-4); demod removes r w^2 with each sample's measured rate, so
+    the error stays at the ripple-free floor."""
+    run, est, _ = _run("demod", "ripple", 0.0)
+    floor = rms(scored(est, run)[0])
     run, est, _ = _run("demod", "ripple", eps)
     err, valid = scored(est, run)
-    assert valid < 0.5 or rms(err) < FLOOR["demod"]
+    assert valid == 1.0 and rms(err) < 1.05 * floor and rms(err) < FLOOR["demod"], (rms(err), floor)
