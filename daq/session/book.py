@@ -49,6 +49,8 @@ class StreamBook:
         self._recorded_before_s = 0.0
         """Recorded time of earlier segments (or of this one before it fell out of speed)."""
         self._record_start_t_s: float | None = None
+        self._before_link_loss: tuple[int, float] | None = None
+        """(last seq, last device time) of the stream before a reconnect, until the next row."""
 
     # -- what happened -----------------------------------------------------------------------
     @property
@@ -71,7 +73,11 @@ class StreamBook:
 
     # -- transitions --------------------------------------------------------------------------
     def new_stream(self) -> None:
-        """A new stream after a reconnect: a new segment that spins up again."""
+        """A new stream after a reconnect: a new segment that spins up again. If its first row
+        shows the rig's counters went back meanwhile, that is a 'reboot' finding too (with
+        `during_link_loss`: the segment is new already)."""
+        if self._next_seq is not None:
+            self._before_link_loss = (self._next_seq - 1, self._last_t_s)
         self._close_segment()
         self.segment += 1
 
@@ -91,6 +97,12 @@ class StreamBook:
         if not n:
             return out
         first_seq, first_t = int(batch.seq[0]), float(batch.t_s[0])
+        if self._before_link_loss is not None:
+            last_seq, last_t = self._before_link_loss
+            self._before_link_loss = None
+            if first_seq <= last_seq or first_t < last_t:
+                out.append(Finding("reboot", first_t, {"segment": self.segment, "last_seq": last_seq,
+                                                       "first_seq": first_seq, "during_link_loss": True}))
         if self._next_seq is not None:
             if first_seq < self._next_seq or first_t < self._last_t_s:
                 previous = self._next_seq - 1

@@ -320,7 +320,7 @@ class Session:
     def _take(self, batch: SampleBatch) -> None:
         rec = self._recorder
         for f in self.book.observe(batch, self._speeds):
-            if f.kind == "reboot":
+            if f.kind == "reboot" and not f.detail.get("during_link_loss"):
                 rec.new_segment()
                 self.display.message(f"rig rebooted: segment {f.detail['segment']}")
             elif f.kind == "at_speed":
