@@ -72,6 +72,11 @@ class RigStats:
 
 
 _END = object()
+STOP_QUIET_S = 0.25
+"""After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
+queued rows) are taken until none has come for this long."""
+STOP_DRAIN_MAX_S = 2.0
+"""...but for no longer than this."""
 """Queued after the last batch of a stream."""
 
 
@@ -105,6 +110,7 @@ class Rig(ABC):
         self._events_lock = threading.Lock()
         self._replies: queue.Queue = queue.Queue()
         self._batches: queue.Queue = queue.Queue()
+        self._rows_arrived = threading.Event()
         self._assembler: SampleAssembler | None = None
         self._streaming = False
         self._closing = threading.Event()
@@ -223,8 +229,14 @@ class Rig(ABC):
             raise
 
     def stop_stream(self) -> None:
-        """STOP_STREAM; `batches()` ends after the rows received before the rig's ACK."""
+        """STOP_STREAM; `batches()` ends after the last row the rig sent (the rows that arrive
+        until the link has been quiet for STOP_QUIET_S after the rig's ACK)."""
         self._command(StopStream(), Ack)
+        deadline = time.monotonic() + STOP_DRAIN_MAX_S
+        while self._streaming and time.monotonic() < deadline:
+            self._rows_arrived.clear()
+            if not self._rows_arrived.wait(STOP_QUIET_S):
+                break
         self._end_stream()
 
     def heartbeat(self) -> None:
@@ -388,6 +400,7 @@ class Rig(ABC):
             s.rows += len(batch)
             s.batches += 1
             self._batches.put(batch)
+        self._rows_arrived.set()
 
     def _on_status(self, msg: Status) -> None:
         prev = self.last_status

@@ -103,13 +103,10 @@ def _check_can_session(out, frames, scene, spec: str, rows_sent: int) -> None:
         logged = log.events()[-1]["can_frames_logged"]
     rows, set_speed = _can_log_rows(frames)
     assert set_speed == 2  # the command and the stop
-    # every recorded row crossed the bus, in order; the rows not recorded are the last ones,
-    # queued behind the stop's acknowledgement (CAN sends replies ahead of queued rows): at most
-    # the emulator's CAN outbox (64 rows), an slcan adapter's serial queue (2 KiB, 23 rows) and
-    # the rows the driver's decoder held (a batch, 4 open rows)
-    assert rows[:n] == [s % 65536 for s in range(n)]
-    assert 0 <= len(rows) - n <= 64 + 23 + 3 + 4
-    assert len(rows) <= rows_sent
+    # every row the emulator sent crossed the bus and was recorded, in order, including the rows
+    # queued behind the stop's acknowledgement (CAN sends replies ahead of queued rows)
+    assert rows == [s % 65536 for s in range(n)]
+    assert n == rows_sent
     assert logged >= 4 * len(rows)
 
 

@@ -89,7 +89,7 @@ def test_the_recorded_sweep_gives_the_same_calibration(calibrated, tmp_path):
 def test_a_sweep_with_too_few_speeds_is_not_written(mock_rig, tmp_path):
     out = tmp_path / "cal.toml"
     p = rig("calibrate", "--port", mock_rig[0], "-o", out, "--attitude", ATTITUDE, "--speeds", "50,80",
-            "--dwell-s", "0.5")
+            "--dwell-s", "1.5")
     assert p.returncode == 3 and not out.exists()
     assert "unreliable: disc x: too few speeds: 2 distinct |rate| level(s)" in p.stderr
     assert f"{out} not written" in p.stderr
@@ -238,12 +238,20 @@ def test_acquire_applies_the_calibration_to_the_live_estimates(calibrated, mock_
         assert log.attr("calibration") == json.loads(json.dumps(to_toml_dict(read_calibration(cal_path))))
         live = log.estimates("demod")
         raw_rows = log.column("samples/accel")
+        angle = log.column("samples/angle")[:, 0]
+        disc_rate = log.column("samples/disc_rate")[:, 0]
     assert rig("reprocess", out, "--method", "demod", "--cal", cal_path, "-o", est, "--quiet").returncode == 0
     again = _estimates(est)
     assert len(live["t"]) == len(again["t"]) > 10
     np.testing.assert_allclose(live["accel"], again["accel"], rtol=0, atol=1e-9, equal_nan=True)
-    # the log keeps what the rig measured: the DC level still holds the bias and the raw scale
-    assert abs(np.mean(raw_rows[-2000:, 0]) + (1 + 0.012) * 0.00515 * 100.0 ** 2 - 0.05) < 0.05
+    # the log keeps what the rig measured: the DC level (fitted with the gravity harmonic, over
+    # the middle of the run, at speed) still holds the bias and the raw scale
+    n = len(raw_rows)
+    mid = slice(n // 3, n - n // 6)
+    design = np.column_stack([np.ones(mid.stop - mid.start), np.cos(angle[mid]), np.sin(angle[mid])])
+    dc = np.linalg.lstsq(design, raw_rows[mid, 0], rcond=None)[0][0]
+    w = np.mean(disc_rate[mid])
+    assert abs(dc + (1 + 0.012) * 0.00515 * w**2 - 0.05) < 0.01
 
 
 def test_acquire_refuses_a_calibration_of_another_rig(calibrated, mock_rig, tmp_path):
