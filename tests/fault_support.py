@@ -10,8 +10,12 @@ import io
 import json
 import os
 import re
+import selectors
+import socket
+import struct
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -100,6 +104,71 @@ def rig_env() -> dict:
     return {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
 
 
+class ResettingProxy:
+    """A TCP relay between a host and `rig mock --tcp` that resets the host's connection (RST:
+    SO_LINGER 0) once it has relayed `reset_after_bytes` from the rig, the first time only; later
+    connections are relayed untouched. `url` is what the host opens."""
+
+    def __init__(self, rig_port: int, reset_after_bytes: int) -> None:
+        self._rig_port = rig_port
+        self._reset_after = reset_after_bytes
+        self._listener = socket.create_server(("127.0.0.1", 0))
+        self.url = f"socket://127.0.0.1:{self._listener.getsockname()[1]}"
+        self.resets = 0
+        self.reset_wall_s: float | None = None
+        self.connections = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="resetting-proxy", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        self._listener.settimeout(0.05)
+        while not self._stop.is_set():
+            try:
+                host, _ = self._listener.accept()
+            except TimeoutError:
+                continue
+            self.connections += 1
+            rig = socket.create_connection(("127.0.0.1", self._rig_port))
+            self._relay(host, rig, reset=self.resets == 0)
+
+    def _relay(self, host: socket.socket, rig: socket.socket, reset: bool) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(host, selectors.EVENT_READ, rig)
+        sel.register(rig, selectors.EVENT_READ, host)
+        from_rig = 0
+        try:
+            while not self._stop.is_set():
+                for key, _ in sel.select(0.05):
+                    data = key.fileobj.recv(65536)
+                    if not data:
+                        return
+                    key.data.sendall(data)
+                    if key.fileobj is rig:
+                        from_rig += len(data)
+                if reset and from_rig >= self._reset_after:
+                    host.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+                    self.resets += 1
+                    self.reset_wall_s = time.time()
+                    return
+        except OSError:
+            return
+        finally:
+            sel.close()
+            host.close()
+            rig.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._listener.close()
+
+
+def free_tcp_port() -> int:
+    with socket.create_server(("127.0.0.1", 0)) as s:
+        return s.getsockname()[1]
+
+
 # --- the log against the truth --------------------------------------------------------------
 def boot_of(scene: Path, reboot_at_s: float) -> tuple[int, float]:
     """(model index of the first row of the boot, model time it began) for a reboot injected at
@@ -110,11 +179,15 @@ def boot_of(scene: Path, reboot_at_s: float) -> tuple[int, float]:
 
 
 def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] | None = None,
-               can: bool = False) -> int:
+               can: bool = False, counts: float = 0.5) -> int:
     """Every stored row is the Simulator's row for its sequence number (same scene and seed),
-    after the wire's quantisation: device time to 0.5 us, accel to half a count, angle to half an
-    encoder count. `boots` maps a segment to the boot it belongs to (first model index and model
-    time, see `boot_of`); segments not given continue the first boot. Returns the rows checked."""
+    after the wire's quantisation: device time to 0.5 us, accel and angle to `counts` (half a
+    count: exact). `boots` maps a segment to the boot it belongs to (first model index and model
+    time, see `boot_of`); segments not given continue the first boot. Returns the rows checked.
+
+    After a reconnection to the same boot use `counts=1`: the rig stopped the discs when the
+    host was lost and the new host commanded them again at the same model time, which perturbs
+    the model by ~1e-12 and can move a reading across a rounding step."""
     boots = boots or {}
     n = log.n_samples
     seg = log.segments()
@@ -129,9 +202,9 @@ def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] 
     info = sim.rig_info()
     lsb = info.accel_lsb_m_s2
     assert np.max(np.abs(t - (ref.t_s[index] - t0))) <= 0.5e-6 * (1 + 1e-9) + 1e-9
-    assert np.max(np.abs(log.column("samples/accel", 0, n) - ref.accel_m_s2[index])) <= 0.5 * lsb * (1 + 1e-9)
+    assert np.max(np.abs(log.column("samples/accel", 0, n) - ref.accel_m_s2[index])) <= counts * lsb * (1 + 1e-9)
     angle_err = wrapped_counts_error(log.column("samples/angle", 0, n), ref.angle_rad[index], info.encoder_cpr)
-    assert np.max(angle_err) <= 0.5 + 1e-6
+    assert np.max(angle_err) <= counts + 1e-6
     if not can:  # CAN carries rates in 0.01 rad/s, held per disc: compared elsewhere
         assert np.max(np.abs(log.column("samples/disc_rate", 0, n) - ref.disc_rate_rad_s[index])) <= 1e-4
     assert np.ptp(ref.accel_m_s2[index, 2]) > 1e3 * lsb  # the rows differ: the check has teeth
@@ -180,9 +253,10 @@ class Outcome:
     """What the emulator injected (its own counters), as text."""
     detected: str
     """What the host recorded about it, as text."""
-    samples_sent: int
+    samples_sent: int | None
+    """None where no one can count them (a rig killed with rows in flight)."""
     samples_stored: int
-    samples_lost: int
+    samples_lost: int | None
     recovery: str
     """How long until rows came again (or how the session ended), as text with units."""
     order: int = 0

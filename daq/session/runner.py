@@ -263,10 +263,11 @@ class Session:
                 why = str(exc)
                 if rig is not None:
                     rig.close()
-            if time.monotonic() + delay > deadline:
+            left = deadline - time.monotonic()
+            if left <= 0:
                 return None, why
             self._tick(force=True)
-            if self.stop.wait(delay):
+            if self.stop.wait(min(delay, left)):  # the last attempt at the deadline itself
                 break
             delay = min(2 * delay, RECONNECT_MAX_DELAY_S)
         return None, "stop requested"

@@ -1,0 +1,189 @@
+"""Link loss mid-session: the session records it, reconnects with backoff for `--reconnect-s`
+seconds and goes on in a new segment, or stops cleanly (discs commanded to stop where the link
+allows, the file closed complete, exit 1).
+
+- TCP reset: a relay between `rig acquire` and `rig mock --tcp` resets the host's connection
+  (RST) after a set number of bytes; the session reconnects through it to the same rig;
+- rig gone: `rig mock` is killed and comes back on the same TCP port (a new boot) while the
+  session retries;
+- pty closed: `rig mock` ends (its pty goes away) and does not come back: after
+  `--reconnect-s` the session stops, the file complete."""
+from __future__ import annotations
+
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+
+from acquire_support import AcquireProcess
+from daq.layout import LogReader
+from fault_support import (GUARD_S, RATE_RAD_S, Outcome, ResettingProxy, check_rows, events, fault_scene,
+                           free_tcp_port, report)
+from mock_support import RigMockProcess
+
+pytestmark = pytest.mark.timeout(180)
+ODR_HZ = 4000.0
+ROW_BYTES = 40 + 16 / 40
+"""Bytes per row on the wire in 40-row SAMPLES frames (10 ms at 4000 rows/s)."""
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return fault_scene(tmp_path_factory.mktemp("link") / "scene.toml", ODR_HZ)
+
+
+def acquire(url: str, out, *extra: str) -> AcquireProcess:
+    return AcquireProcess(["--port", url, "--speed", str(RATE_RAD_S), "-o", str(out), *extra])
+
+
+def host_gap_s(log: LogReader, segment: int) -> float:
+    """Host time from the last batch before `segment` to its first batch."""
+    seg = log.segments()
+    first_row = log.column("batches/first_row")
+    host = log.column("batches/host_time")
+    k = int(np.searchsorted(first_row, int(np.argmax(seg == segment))))
+    return float(host[k] - host[k - 1])
+
+
+def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path):
+    port = free_tcp_port()
+    mock = RigMockProcess(scene, ["--tcp", f"127.0.0.1:{port}", "--fast", "--batch-ms", "10"], tmp_path / "mock.json")
+    proxy = ResettingProxy(port, reset_after_bytes=int(8 * ODR_HZ * ROW_BYTES))  # after ~8 s of rows
+    out = tmp_path / "run.h5"
+    try:
+        acq = acquire(proxy.url, out, "--duration", "10", "--reconnect-s", "10")
+        try:
+            rc, stdout, err = acq.finish(GUARD_S)
+        finally:
+            acq.kill()
+        _, summary, _ = mock.stop()
+    finally:
+        proxy.close()
+        if mock.proc.poll() is None:
+            mock.proc.kill()
+    assert rc == 0, err
+    assert proxy.resets == 1 and proxy.connections == 2 and summary["clients"] == 2
+    assert summary["discs_stopped"]
+    with LogReader(out) as log:
+        assert log.complete
+        k = [e["kind"] for e in log.events()]
+        assert k.count("link_lost") == 1 and k.count("reconnect") == 1 and "reboot" not in k
+        (lost,) = events(log, "link_lost")
+        (again,) = events(log, "reconnect")
+        seg = log.segments()
+        seq = log.column("samples/seq", 0, log.n_samples)
+        assert set(np.unique(seg)) == {0, 1}
+        assert np.all(np.diff(seq[seg == 0]) == 1) and np.all(np.diff(seq[seg == 1]) == 1)
+        assert seq[seg == 1][0] > seq[seg == 0][-1]  # the same boot: the numbering goes on
+        check_rows(log, scene, counts=1.0)  # both segments are the Simulator's rows of one boot
+        stop = events(log, "stop")[-1]
+        assert stop["outcome"] == "completed" and stop["recorded_s"] >= 10.0
+        n, in_flight = log.n_samples, int(seq[seg == 1][0] - seq[seg == 0][-1] - 1)
+        switch_s = host_gap_s(log, 1)
+    report(Outcome(
+        fault="link loss: TCP reset", link="serial (TCP)", order=40,
+        injected=f"1 RST from a relay after {proxy_bytes(proxy)} bytes",
+        detected=f"link_lost ({lost['message'].split(': ', 1)[-1]}); reconnect; segment 1",
+        samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
+        recovery=f"reconnected {again['after_s']:.3f} s after the loss; {switch_s:.3f} s host time between the "
+                 "segments' batches",
+        extra={"rows_in_flight_at_the_reset": in_flight}))
+
+
+def proxy_bytes(proxy: ResettingProxy) -> str:
+    return f"{proxy._reset_after:,}".replace(",", " ")
+
+
+def test_rig_gone_and_back_on_the_same_port_is_a_reconnection_and_a_reboot(scene, tmp_path):
+    """Stopped with SIGINT once the second rig has streamed a while (as fast as possible the
+    duration would otherwise be reached before the first rig could be killed)."""
+    port = free_tcp_port()
+    link = ["--tcp", f"127.0.0.1:{port}", "--fast", "--batch-ms", "10"]
+    out = tmp_path / "run.h5"
+    first = RigMockProcess(scene, link, tmp_path / "first.json")
+    second = None
+    try:
+        acq = acquire(first.url, out, "--duration", "600", "--reconnect-s", "20")
+        try:
+            before = int(acq.wait_for(lambda phase, n: n >= 20_000)["samples"])
+            first.proc.send_signal(signal.SIGKILL)  # the rig is gone without a word
+            first.proc.wait()
+            acq.wait_for(lambda phase, n: phase == "reconnecting")
+            second = RigMockProcess(scene, link, tmp_path / "second.json")
+            acq.wait_for(lambda phase, n: phase == "recording" and n >= before + 20_000)
+            acq.proc.send_signal(signal.SIGINT)  # enough of the second rig: stop the session
+            rc, stdout, err = acq.finish(GUARD_S)
+        finally:
+            acq.kill()
+        _, summary, _ = second.stop()
+    finally:
+        for m in (first, second):
+            if m is not None and m.proc.poll() is None:
+                m.proc.kill()
+    assert rc == 128 + signal.SIGINT, err
+    assert summary["discs_stopped"] and summary["clients"] == 1
+    with LogReader(out) as log:
+        k = [e["kind"] for e in log.events()]
+        assert k.count("link_lost") == 1 and k.count("reconnect") == 1
+        (reboot,) = events(log, "reboot")  # the new process is a new boot: counters from 0
+        assert reboot["during_link_loss"] and reboot["segment"] == 1 and reboot["first_seq"] == 0
+        (again,) = events(log, "reconnect")
+        seg = log.segments()
+        seq = log.column("samples/seq", 0, log.n_samples)
+        np.testing.assert_array_equal(seq[seg == 0], np.arange((seg == 0).sum()))
+        np.testing.assert_array_equal(seq[seg == 1], np.arange((seg == 1).sum()))
+        check_rows(log, scene, {1: (0, 0.0)})  # the second rig's rows from its model time 0
+        assert events(log, "stop")[-1]["outcome"] == "interrupted" and log.complete
+        n0, n1 = int((seg == 0).sum()), int((seg == 1).sum())
+        switch_s = host_gap_s(log, 1)
+    assert n1 == summary["rows_sent"]
+    report(Outcome(
+        fault="link loss: rig process killed, back on the same port", link="serial (TCP)", order=41,
+        injected="SIGKILL of rig mock after >= 20000 rows; a new rig mock once the session was reconnecting",
+        detected="link_lost; reconnect; reboot at the new stream's first row (seq and clock from 0); segment 1",
+        samples_sent=None, samples_stored=n0 + n1, samples_lost=None,
+        recovery=f"reconnected {again['after_s']:.2f} s after the loss (backoff 0.1 s doubling to 2 s, while the rig "
+                 f"was starting); {switch_s:.2f} s host time between the segments' batches",
+        extra={"note": "the killed rig's count of rows sent died with it; every row stored from either rig is "
+                       "consecutive from 0 and true; what it had in flight is unknown"}))
+
+
+def test_pty_closed_for_good_stops_cleanly_after_the_reconnect_time(scene, tmp_path):
+    reconnect_s = 1.5
+    mock = RigMockProcess(scene, ["--pty", "--fast", "--batch-ms", "10"], tmp_path / "mock.json")
+    out = tmp_path / "run.h5"
+    try:
+        acq = acquire(mock.url, out, "--duration", "600", "--reconnect-s", str(reconnect_s))
+        try:
+            acq.wait_for(lambda phase, n: n >= 20_000)
+            mrc, summary, _ = mock.stop()  # rig mock ends: its pty is gone
+            rc, stdout, err = acq.finish(GUARD_S)
+        finally:
+            acq.kill()
+    finally:
+        if mock.proc.poll() is None:
+            mock.proc.kill()
+    assert rc == 1, err
+    assert summary["discs_stopped"]
+    with LogReader(out) as log:
+        assert log.complete
+        k = [e["kind"] for e in log.events()]
+        assert k.count("link_lost") == 1 and "reconnect" not in k and k[-1] == "stop"
+        (lost,) = events(log, "link_lost")
+        stop = events(log, "stop")[-1]
+        assert stop["outcome"] == "link_lost" and f"no reconnection within {reconnect_s:g} s" in stop["reason"]
+        n = log.n_samples
+        np.testing.assert_array_equal(log.column("samples/seq", 0, n), np.arange(n))
+        check_rows(log, scene)
+        gave_up_s = stop["host_time_s"] - lost["host_time_s"]
+    assert gave_up_s >= reconnect_s - 0.01  # tried for the whole time (the loss is noted just after it happened)
+    assert n <= summary["rows_sent"]
+    assert "link_lost" in stdout
+    report(Outcome(
+        fault="link loss: pty closed for good", link="serial (pty)", order=42,
+        injected="rig mock ended (SIGTERM) after >= 20000 rows: its pty is gone",
+        detected=f"link_lost ({lost['message'].split(': ', 1)[-1]}); reconnection tried for {reconnect_s:g} s",
+        samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
+        recovery=f"no recovery (the rig is gone): clean stop {gave_up_s:.2f} s after the loss, exit 1, file complete",
+        extra={}))
