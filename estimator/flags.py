@@ -29,10 +29,13 @@ class Invalid(enum.IntFlag):
     """A filter's posterior standard deviation is above its validity threshold."""
     BAD_ORDER = 512
     """Encoder angles do not pass the quarter angles in turn order (missed or repeated quarter)."""
+    NO_TURN = 1024
+    """quarter-turn: a disc that is turning (slower than the others) completed no turn near this
+    estimate's time; its axes come from the other discs."""
 
 
 DISC_FLAGS = (Invalid.GAP | Invalid.SATURATED | Invalid.TOO_FEW_SAMPLES | Invalid.NOT_AT_SPEED
-              | Invalid.DISC_STOPPED | Invalid.REVERSING | Invalid.BAD_ORDER)
+              | Invalid.DISC_STOPPED | Invalid.REVERSING | Invalid.BAD_ORDER | Invalid.NO_TURN)
 """Flags that make one disc's contribution unusable."""
 
 

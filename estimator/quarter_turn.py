@@ -1,7 +1,8 @@
 """`quarter-turn`: the paper's method. Per disc and turn, the samples nearest theta = 0, pi/2,
 pi, 3 pi/2 (by the measured encoder angle); half-differences of opposite samples give the cos
 and sin coefficients, half-sums the DC level; the two discs that see a body axis are averaged.
-One estimate per turn, at the mean time of the samples used.
+One estimate per turn, at the mean time of the samples used; while no disc completes a turn, an
+estimate flagged DISC_STOPPED every `stopped_interval_s`.
 
 With eqs 12-14 (disc about Z reads A_x cos + A_y sin + DC): cos = (a(0) - a(pi)) / 2,
 sin = (a(pi/2) - a(3 pi/2)) / 2, whatever the spin direction (samples are identified by angle).
@@ -36,7 +37,7 @@ _ORDER = np.uint32(Invalid.BAD_ORDER)
 _REV = np.uint32(Invalid.REVERSING)
 _SPEED = np.uint32(Invalid.NOT_AT_SPEED)
 _STOP = np.uint32(Invalid.DISC_STOPPED)
-_MISSING = np.uint32(Invalid.DISC_STOPPED)
+_NO_TURN = np.uint32(Invalid.NO_TURN)
 
 # per-disc visit state: sector, best distance, y, t, phi, saturated
 # per-disc turn state: n visits, direction, then 4 x (sector, y, t, phi, saturated)
@@ -140,9 +141,13 @@ def _visit_done(visit, turn, d, min_rate, tol, dc_tol, res, res_flag, res_n):
 
 
 @numba.njit(cache=True)
-def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol, visit, turn,
+def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol, max_turn_s, visit, turn,
           res, res_flag, res_n):
-    """Run the per-disc quarter-angle state machine over new rows; completed turns go to res."""
+    """Run the per-disc quarter-angle state machine over new rows; completed turns go to res.
+
+    A turn still open max_turn_s after its first visit (a disc below 7/8 of min_rate) is closed as
+    DISC_STOPPED, and a first-quarter visit that has not started a turn forgets a nearest sample
+    older than that, so no pending turn refers further back than max_turn_s (see `_earliest`)."""
     for i in range(t.shape[0]):
         gap = gapc[i] != gap_prev[0]
         gap_prev[0] = gapc[i]
@@ -155,6 +160,10 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
                 if turn[d, 0] > 0:
                     _close_turn(turn, d, _GAP, min_rate, tol, dc_tol[d], res, res_flag, res_n)
                 visit[d, 0] = -1.0
+            if turn[d, 0] > 0 and t[i] - turn[d, 4] > max_turn_s:
+                _close_turn(turn, d, _STOP, min_rate, tol, dc_tol[d], res, res_flag, res_n)
+            if turn[d, 0] == 0 and visit[d, 0] == 0 and t[i] - visit[d, 3] > max_turn_s:
+                visit[d, 1] = np.inf
             if q != int(visit[d, 0]):
                 if visit[d, 0] >= 0:
                     _visit_done(visit, turn, d, min_rate, tol, dc_tol[d], res, res_flag, res_n)
@@ -169,10 +178,44 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
 
 
 @numba.njit(cache=True)
-def _merge_queues(q, qn, qpos, t_now, min_rate, max_turn_s, idx):
+def _earliest(visit, turn):
+    """Lower bound of the time of any turn result still to come: a result's time is the mean of
+    its visits' sample times, none earlier than its turn's first visit or, before that, the
+    nearest sample so far of the first-quarter visit that may start it."""
+    low = np.inf
+    for d in range(3):
+        if turn[d, 0] > 0:
+            low = min(low, turn[d, 4])
+        elif visit[d, 0] == 0:
+            low = min(low, visit[d, 3])
+    return low
+
+
+@numba.njit(cache=True)
+def _stopped_rows(until, t_last, period, mt, absent, row_t, m):
+    """Rows flagged DISC_STOPPED at the instants k * period that are at least a period after the
+    previous row (mt[0]) and before `until` (and not after the latest sample t_last)."""
+    while True:
+        tk = math.ceil((mt[0] + period) / period) * period
+        if not (tk < until and tk <= t_last):
+            return m
+        row_t[m] = tk
+        for d in range(3):
+            absent[m, d] = _STOP
+        mt[0] = tk
+        m += 1
+
+
+@numba.njit(cache=True)
+def _merge_queues(q, qf, qn, qpos, t_now, t_last, earliest, min_rate, max_turn_s, period, mt, last_t, last_f,
+                  idx, absent, row_t):
     """Rows of turn results, one per disc at most, whose times are within half a turn of each
-    other; idx[row, disc] = queue position (-1: none). Stops while a disc with an empty queue could
-    still deliver a matching turn. Advances qpos; returns the number of rows."""
+    other; idx[row, disc] = queue position (-1: none), absent[row, disc] why a disc is not in the
+    row. Stops while a disc with an empty queue could still deliver a matching turn. Between rows
+    more than `period` apart (all discs stopped: no turns at all), rows with idx -1 everywhere at
+    the instants k * period (row_t; NaN for turn rows), emitted once no turn result can come before
+    them (`earliest`). Advances qpos; mt[0] = time of the last row, last_t / last_f = time and flag
+    of each disc's last turn in a row. Returns the number of rows."""
     m = 0
     while True:
         t_min = np.inf
@@ -184,7 +227,7 @@ def _merge_queues(q, qn, qpos, t_now, min_rate, max_turn_s, idx):
                 if np.isfinite(w):
                     top = max(top, w)
         if t_min == np.inf:
-            return m
+            return _stopped_rows(earliest, t_last, period, mt, absent, row_t, m)
         tol = math.pi / max(top, min_rate)
         waiting = False
         for d in range(3):
@@ -192,11 +235,24 @@ def _merge_queues(q, qn, qpos, t_now, min_rate, max_turn_s, idx):
             if not member and qpos[d] >= qn[d]:
                 waiting = True
         if waiting and t_now <= t_min + tol + max_turn_s:
-            return m
+            return _stopped_rows(min(earliest, t_min), t_last, period, mt, absent, row_t, m)
+        m = _stopped_rows(t_min, t_last, period, mt, absent, row_t, m)
+        tsum = 0.0
+        k = 0
         for d in range(3):
             if qpos[d] < qn[d] and q[d, qpos[d], 0] <= t_min + tol:
                 idx[m, d] = qpos[d]
+                last_t[d] = q[d, qpos[d], 0]
+                last_f[d] = qf[d, qpos[d]]
+                tsum += last_t[d]
+                k += 1
                 qpos[d] += 1
+            elif t_min - last_t[d] <= max_turn_s + tol and (last_f[d] & _STOP) == 0:
+                absent[m, d] = _NO_TURN  # turning, slower than the others: its turn is near another row
+            else:
+                absent[m, d] = _STOP
+        mt[0] = tsum / k
+        row_t[m] = np.nan
         m += 1
 
 
@@ -205,6 +261,9 @@ class QuarterTurnParams(ValidityParams, RateParams):
     max_dc_change_m_s2: float = param(
         0.05, "a turn whose centripetal term r w^2 changes by more than this between its two halves is "
               "not at speed (the change leaks into the half-differences)", gt=0)
+    stopped_interval_s: float | None = param(
+        None, "while no disc completes a turn, an estimate flagged DISC_STOPPED every this many seconds "
+              "(none: one turn at min_rate_rad_s)", gt=0)
 
 
 class QuarterTurnEstimator(Estimator):
@@ -222,6 +281,11 @@ class QuarterTurnEstimator(Estimator):
         self._qn = np.zeros(3, np.int64)
         self._qpos = np.zeros(3, np.int64)
         self.max_turn_s = 2.0 * math.pi / params.min_rate_rad_s
+        self._period = params.stopped_interval_s or self.max_turn_s
+        self._mt = np.full(1, np.nan)  # time of the last row (the first sample's before any)
+        self._last_t = np.full(3, -np.inf)
+        self._last_f = np.zeros(3, np.uint32)
+        self._t_last = -math.inf
         self._dc_tol = params.max_dc_change_m_s2 / np.asarray(rig.radius_m, np.float64)  # limit on |wa^2 - wb^2|
         self._rate = RateFromDC(params, rig.radius_m, 1.5 * rig.max_rate_rad_s / (2.0 * math.pi) + 1.0)
 
@@ -229,6 +293,9 @@ class QuarterTurnEstimator(Estimator):
         if not len(batch):
             return Estimates.empty()
         n = len(batch)
+        if math.isnan(self._mt[0]):
+            self._mt[0] = float(batch.t_s[0])
+        self._t_last = float(batch.t_s[-1])
         phi, _, gapc, _ = self._features.compute(batch)
         res = np.empty((3, n + 3, _RES))
         res_flag = np.zeros((3, n + 3), np.uint32)
@@ -236,11 +303,10 @@ class QuarterTurnEstimator(Estimator):
         p = self.params
         _pick(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.angle_rad, np.float64),
               np.ascontiguousarray(batch.accel_m_s2, np.float64), phi, gapc, self._gap_prev,
-              p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._dc_tol, self._visit,
-              self._turn,
-              res, res_flag, res_n)
+              p.saturation_level_m_s2(self.rig), p.min_rate_rad_s, p.rate_tolerance, self._dc_tol, self.max_turn_s,
+              self._visit, self._turn, res, res_flag, res_n)
         self._queue(res, res_flag, res_n)
-        return self._merge(float(batch.t_s[-1]))
+        return self._merge(float(batch.t_s[-1]), _earliest(self._visit, self._turn))
 
     def finish(self) -> Estimates:
         """End of stream: the last visit of each disc is complete too (it may close a turn)."""
@@ -254,7 +320,7 @@ class QuarterTurnEstimator(Estimator):
                             res_flag, res_n)
                 self._visit[d, 0] = -1.0
         self._queue(res, res_flag, res_n)
-        return self._merge(math.inf)
+        return self._merge(math.inf, math.inf)
 
     def _queue(self, res, res_flag, res_n) -> None:
         """Append new per-disc turn results to the queues (dropping the ones already merged)."""
@@ -272,27 +338,37 @@ class QuarterTurnEstimator(Estimator):
             qn[d] = old + res_n[d]
         self._q, self._qf, self._qn, self._qpos = q, qf, qn, np.zeros(3, np.int64)
 
-    def _merge(self, t_now: float) -> Estimates:
-        """Group the three discs' turns that belong together (times within half a turn) into rows.
+    def _merge(self, t_now: float, earliest: float) -> Estimates:
+        """Group the three discs' turns that belong together (times within half a turn) into rows,
+        with DISC_STOPPED rows every `stopped_interval_s` while no disc delivers a turn.
 
-        A group is closed once no disc can still deliver a matching turn, so the grouping does
-        not depend on chunking.
+        A group is closed once no disc can still deliver a matching turn, and a stopped row once no
+        turn can come before it, so the rows do not depend on chunking.
         """
-        cap = int(self._qn.sum()) + 1
+        t_last = self._t_last
+        cap = int(self._qn.sum()) + 2
+        if t_last > self._mt[0]:
+            cap += int((t_last - self._mt[0]) / self._period) + 2
         idx = np.full((cap, 3), -1, np.int64)
-        m = _merge_queues(self._q, self._qn, self._qpos, t_now, self.params.min_rate_rad_s, self.max_turn_s, idx)
-        return self._rows(idx[:m])
+        absent = np.zeros((cap, 3), np.uint32)
+        row_t = np.empty(cap)
+        m = _merge_queues(self._q, self._qf, self._qn, self._qpos, t_now, t_last, earliest,
+                          self.params.min_rate_rad_s, self.max_turn_s, self._period, self._mt, self._last_t,
+                          self._last_f, idx, absent, row_t)
+        return self._rows(idx[:m], absent[:m], row_t[:m])
 
-    def _rows(self, idx) -> Estimates:
+    def _rows(self, idx, absent, row_t) -> Estimates:
         m = len(idx)
         if m == 0:
             return Estimates.empty()
         present = idx >= 0
         d_idx = np.broadcast_to(np.arange(3), idx.shape)
         res = self._q[d_idx, np.maximum(idx, 0)]  # (m, 3, _RES)
-        flag = np.where(present, self._qf[d_idx, np.maximum(idx, 0)], 0).astype(np.uint32)
-        t = np.where(present, res[:, :, 0], 0.0).sum(axis=1) / present.sum(axis=1)
-        reason = np.bitwise_or.reduce(flag, axis=1) | np.where(present.all(axis=1), 0, _MISSING).astype(np.uint32)
+        flag = np.where(present, self._qf[d_idx, np.maximum(idx, 0)], absent).astype(np.uint32)
+        with np.errstate(invalid="ignore"):
+            t = np.where(present, res[:, :, 0], 0.0).sum(axis=1) / present.sum(axis=1)
+        t = np.where(np.isnan(row_t), t, row_t)
+        reason = np.bitwise_or.reduce(flag, axis=1).astype(np.uint32)
         good = present & (flag == 0)
         cos, sin, dc, dcv, w = (np.where(good, res[:, :, c], np.nan) for c in (1, 2, 3, 4, 5))
         accel = fuse(cos, sin)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from estimator_support import fixed_batch, run, run_chunked, simulate
+from estimator_support import fixed_batch, run, run_chunked, simulate, simulate_modified
 from rigcore.batch import SampleBatch
 
 FIELDS = ("t_s", "accel_m_s2", "omega_rad_s", "dc_m_s2")
@@ -27,6 +27,10 @@ def _inputs():
     rig, block = simulate("rate-steps", duration_s=5.0)
     gappy = _with_gaps(block.samples)
     rig_q, block_q = simulate("paper-table1", duration_s=20.0)
+    # discs spinning up from rest (no turns at first), the disc about Z slower than the others
+    rig_s, block_s = simulate_modified("white-noise-4k", 5.0, rig={"start_from_rest": True,
+                                                                   "disc_rates_rad_s": (100.0, -100.0, 12.0)},
+                                       discs={"spin_up_tau_s": 1.0})
     return {
         "demod": (rig, gappy, {"window_turns": 3, "calibration_s": 0.5}),
         "demod-2w": (rig, gappy, {"harmonics_2w": True, "trend": False, "rate_hz": 333.0}),
@@ -34,6 +38,7 @@ def _inputs():
         "kalman": (rig, gappy, {}),
         "quarter-turn": (rig, gappy, {}),
         "quarter-turn-quarter": (rig_q, block_q.samples, {"calibration_s": 1.0}),
+        "quarter-turn-stopped": (rig_s, block_s.samples, {"stopped_interval_s": 0.05}),
         "strapdown": (rig, fixed_batch(block), {}),
         "strapdown-avg": (rig, _with_gaps(fixed_batch(block)), {"rate_hz": 37.0}),
     }
@@ -87,3 +92,7 @@ def test_the_inputs_exercise_what_they_should():
     assert (gaps.reason & Invalid.GAP).any() and (gaps.reason & Invalid.REVERSING).any()
     assert np.isfinite(gaps.omega_rad_s).any() and gaps.valid.mean() > 0.5
     assert _one_shot("quarter-turn-quarter").valid.mean() > 0.95
+    stopped = _one_shot("quarter-turn-stopped")
+    early = stopped.reason[stopped.t_s < 0.5]
+    assert (early & Invalid.DISC_STOPPED).all() and (early == Invalid.DISC_STOPPED).sum() >= 4
+    assert (stopped.reason & Invalid.NO_TURN).any() and stopped.valid.any()

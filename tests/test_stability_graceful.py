@@ -101,19 +101,30 @@ def test_all_discs_stopped_is_said_on_every_estimate(method):
     assert (est.reason & Invalid.DISC_STOPPED).any() and (est.reason != 0).all()
 
 
-@pytest.mark.xfail(strict=True, reason="quarter-turn emits no row at all while no disc completes a turn")
 def test_quarter_turn_says_all_discs_stopped():
-    est = run_config(config("quarter-turn"), _stopped([0.0, 0.0, 0.0])).estimates
-    assert len(est) > 0 and (est.reason & Invalid.DISC_STOPPED).all()
+    """No disc completes a turn: an estimate flagged DISC_STOPPED (all NaN) every turn at the
+    slowest usable rate, 2 pi / min_rate_rad_s = 0.628 s, at the instants k x 0.628 s of the run."""
+    run = _stopped([0.0, 0.0, 0.0])
+    est = run_config(config("quarter-turn"), run).estimates
+    period = 2 * math.pi / 10.0
+    expected = period * np.arange(1, int(run.samples.t_s[-1] / period) + 1)
+    assert len(expected) == 4 and len(est) == len(expected)
+    np.testing.assert_allclose(est.t_s, expected, rtol=0, atol=1e-12)
+    assert (est.reason == Invalid.DISC_STOPPED).all() and not est.valid.any()
+    assert np.isnan(est.accel_m_s2).all() and np.isnan(est.omega_rad_s).all()
 
 
 @pytest.mark.parametrize("method", DISC_METHODS)
 def test_a_slow_disc_is_used_above_min_rate_and_stopped_below_it(method):
     """At 12 rad/s the disc about Z still counts; at 8 rad/s it is DISC_STOPPED and X, Y come from
-    one disc each: still valid, the error at most sqrt(2) x larger on those axes."""
+    one disc each: still valid, the error at most sqrt(2) x larger on those axes. quarter-turn's
+    rows between two turns of the 12 rad/s disc (one in 8 has one) say NO_TURN, not DISC_STOPPED."""
     _, fast, late_f = _run(method, "disc_z_rate", 12.0)
-    if method != "quarter-turn":  # quarter-turn names an unmatched turn of a slow disc DISC_STOPPED
-        assert not np.any(fast.reason[late_f & (fast.t_s > 2.5)] & Invalid.DISC_STOPPED)
+    settled = late_f & (fast.t_s > 2.5)
+    assert not np.any(fast.reason[settled] & Invalid.DISC_STOPPED)
+    if method == "quarter-turn":
+        no_turn = (fast.reason[settled] & Invalid.NO_TURN) != 0
+        assert 0.75 < no_turn.mean() < 1.0 and fast.valid[settled].all()
     run, slow, late = _run(method, "disc_z_rate", 8.0)
     assert (slow.reason[late & (slow.t_s > 2.0)] & Invalid.DISC_STOPPED).all()
     err, valid = scored(slow, run)
