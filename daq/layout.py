@@ -10,6 +10,7 @@ import functools
 import inspect
 import json
 import os
+import resource
 import time
 from dataclasses import dataclass
 from importlib import metadata
@@ -20,12 +21,17 @@ import h5py
 import numpy as np
 
 from rigcore.batch import SampleBatch
-from rigcore.errors import LogFormatError, UserError
+from rigcore.errors import LogFormatError, StorageFull, UserError
 from rigcore.riginfo import RigInfo
 
 FORMAT_NAME = "rig-log"
 ESTIMATES_FORMAT_NAME = "rig-estimates"
 FORMAT_VERSION = 1
+
+CLOSE_RESERVE_BYTES = 1 << 20
+"""Room kept free for closing a log (its last events, attributes and metadata): writing rows
+stops before the output's disk or file size limit would leave less. HDF5 does not survive a
+failed write (it can crash on the next flush), so a full disk is never allowed to happen."""
 
 EVENT_KIND_BYTES = 32
 EVENT_DETAIL_BYTES = 1024
@@ -102,6 +108,20 @@ class _Table:
         if n:
             self._pending.append(rows)
             self._pending_rows += n
+
+    def pending_bytes(self) -> int:
+        return sum(a.nbytes for p in self._pending for a in p.values())
+
+    def chunk_bytes(self) -> int:
+        """One chunk of every column: what a flush may rewrite beyond the new rows."""
+        return sum(int(np.prod(ds.chunks)) * ds.dtype.itemsize for ds in (self.group[c] for c in self.columns))
+
+    def drop_pending(self) -> int:
+        """Forget the rows not written yet; returns how many."""
+        n = self._pending_rows
+        self._pending.clear()
+        self._pending_rows = 0
+        return n
 
     def write_pending(self) -> None:
         if not self._pending_rows:
@@ -220,6 +240,12 @@ class LogWriter(_ClosesOnExit):
         self._last_flush = time.monotonic()
         self._segment = 0
         self.closed = False
+        self.full: StorageFull | None = None
+        """Set when the output ran out of room: rows are no longer written (events still are,
+        from the reserve, so that a session can say why it stopped)."""
+        self.rows_dropped = 0
+        """Sample rows that could not be written for want of room."""
+        self._chunk_bytes = sum(t.chunk_bytes() for t in self._tables.values())
 
     # -- appending -------------------------------------------------------------------------
     @property
@@ -234,6 +260,9 @@ class LogWriter(_ClosesOnExit):
     def append(self, batch: SampleBatch) -> None:
         n = len(batch)
         if not n:
+            return
+        if self.full is not None:
+            self.rows_dropped += n
             return
         first = self.n_samples
         self._tables["samples"].append({
@@ -277,21 +306,65 @@ class LogWriter(_ClosesOnExit):
             self.flush()
 
     def flush(self) -> None:
-        """Make every appended row durable and visible to SWMR readers."""
+        """Make every appended row durable and visible to SWMR readers. StorageFull (once) if
+        the output has no room for them: they are dropped and no more rows are written."""
+        self._check_room()
         for table in self._tables.values():
             table.flush()
         self._file.flush()
         self._last_flush = time.monotonic()
 
+    def room_bytes(self) -> int:
+        """How much the output may still grow: free space on its file system for this user,
+        and this process's file size limit (RLIMIT_FSIZE)."""
+        st = os.statvfs(self._write_path.parent)
+        room = st.f_bavail * st.f_frsize
+        limit, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if limit != resource.RLIM_INFINITY:
+            room = min(room, limit - self._write_path.stat().st_size)
+        return room
+
+    def _check_room(self) -> None:
+        """Before writing: room for the pending data (with 10 % for compression that does not
+        compress and for metadata), for rewriting the partly filled chunk of every column (a
+        flush writes it again, elsewhere in the file), and the reserve for closing; else drop
+        the rows."""
+        if self.full is not None:
+            self._drop_rows()
+            return
+        pending = sum(t.pending_bytes() for t in self._tables.values())
+        need = int(1.1 * pending) + 2 * self._chunk_bytes + CLOSE_RESERVE_BYTES
+        room = self.room_bytes()
+        if room >= need:
+            return
+        self._drop_rows()
+        written = self._tables["samples"].n_rows
+        self.full = StorageFull(
+            f"{self.path}: no room left for the log ({room} bytes free on its disk or under the file size "
+            f"limit, {need} needed): writing stopped after {written} samples, which the file keeps")
+        raise self.full
+
+    def _drop_rows(self) -> None:
+        """Forget every pending row but the events'."""
+        for name, table in self._tables.items():
+            if name != "events":
+                dropped = table.drop_pending()
+                self.rows_dropped += dropped if name == "samples" else 0
+
     # -- closing ---------------------------------------------------------------------------
     def close(self, final_attrs: dict[str, Any] | None = None) -> None:
-        """Flush, mark complete with `final_attrs`, and move the file into place."""
+        """Flush, mark complete with `final_attrs`, and move the file into place. Rows that
+        found no room are dropped (StorageFull after closing, unless a flush said so before)."""
         if self.closed:
             return
         self.closed = True
         marked = False
+        full_before = self.full
         try:
-            self.flush()
+            try:
+                self.flush()
+            except StorageFull:
+                self.flush()  # the events and attributes fit the reserve
             try:  # in place: a SWMR reader (rig inspect --follow) may hold the file open
                 _mark_complete(self._file, final_attrs)
                 marked = True
@@ -304,6 +377,8 @@ class LogWriter(_ClosesOnExit):
                 _mark_complete(f, final_attrs)
         if self._write_path != self.path:
             os.replace(self._write_path, self.path)
+        if self.full is not None and full_before is None:
+            raise self.full  # found only now: the caller has not been told
 
     def abort(self) -> None:
         """Close without marking complete; a temporary file (overwrite case) is removed."""

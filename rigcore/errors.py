@@ -22,5 +22,10 @@ class RigRefused(UserError):
     """A command the rig (or the driver, on the rig's behalf) refuses: e.g. a speed beyond its limit."""
 
 
+class StorageFull(UserError):
+    """The output's file system (or the process's file size limit) has no room for the next
+    write: writing stopped before it, so the file keeps everything written until then."""
+
+
 class ProtocolError(Exception):
     """A frame that cannot be decoded (bad COBS, bad CRC, short, unknown type). Counted and dropped."""

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from daq.layout import LogContents, LogWriter
 from rigcore.batch import SampleBatch
+from rigcore.errors import StorageFull
 from rigcore.riginfo import RigInfo
 
 from .live_estimates import LiveEstimators
@@ -52,6 +53,8 @@ class Recorder:
                 self._estimators.close()
             raise
         self._discarded = False
+        self.failure: StorageFull | None = None
+        """Set when the output ran out of room: no more rows are written (the session stops)."""
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick, name="log-flush", daemon=True)
         self._ticker.start()
@@ -65,11 +68,19 @@ class Recorder:
     def n_samples(self) -> int:
         return self._writer.n_samples
 
+    @property
+    def rows_not_written(self) -> int:
+        """Rows taken from the driver that found no room in the log (see `failure`)."""
+        return self._writer.rows_dropped
+
     def _tick(self) -> None:
         while not self._stop.wait(FLUSH_INTERVAL_S):
             with self._lock:
                 if not self._writer.closed:
-                    self._writer.flush()
+                    try:
+                        self._writer.flush()
+                    except StorageFull as exc:
+                        self.failure = exc
 
     def append(self, batch: SampleBatch) -> None:
         """Rows; the live estimators get them too."""

@@ -52,7 +52,7 @@ class Outcome:
     """How a session ended."""
 
     status: str
-    """'completed', 'interrupted', 'link_lost' or 'rig_fault'."""
+    """'completed', 'interrupted', 'link_lost', 'rig_fault' or 'disk_full'."""
     reason: str
     exit_code: int
     samples: int
@@ -187,6 +187,8 @@ class Session:
                           self.book.gaps, self.book.lost_rows, self.s.output)
         detail = {"outcome": status, "reason": reason, "samples": outcome.samples,
                   "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows}
+        if rec.failure is not None:
+            detail["rows_not_written"] = rec.rows_not_written
         if self._can_log is not None:
             detail["can_frames_logged"] = self._can_log.frames
             if self._can_log.failure:
@@ -336,6 +338,9 @@ class Session:
     def _control(self, rig: Rig) -> tuple[str, str] | None:
         """What to do after a batch: (status, reason) to end the stream, or None to go on."""
         book, s = self.book, self.s
+        if self._recorder.failure is not None:
+            self.display.message(f"disk full: {self._recorder.failure}")
+            return "disk_full", str(self._recorder.failure)
         if self.stop.requested:
             return "interrupted", f"{self.stop.signal_name} received"
         if book.at_speed:
