@@ -1,0 +1,126 @@
+"""A stalled host: the acquiring process is stopped (SIGSTOP) mid-recording, so its heartbeats
+stop; the emulator (in real time, serving a pty from this process so that its event log can
+be watched) trips its watchdog 0.5 s after the last host frame and stops the discs; the host
+is resumed (SIGCONT) once it has, after 0.6 s at least. The session records the watchdog stop and, with
+`--reconnect-s`, identifies the rig again (clearing the fault), spins the discs up again and
+records the rest of its duration in a new segment."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from acquire_support import AcquireProcess
+from daq.layout import LogReader
+from fault_support import GUARD_S, RATE_RAD_S, Outcome, check_rows, events, fault_scene, report
+from mock_hw.emulator import EmulatorConfig
+from mock_hw.firmware import WATCHDOG_S
+from mock_hw.model import load_scene
+from mock_hw.serve import EmulatorThread, make_emulator
+
+pytestmark = pytest.mark.timeout(180)
+ODR_HZ = 4000.0
+HEARTBEAT_S = 0.1
+MIN_STALL_S = 0.6
+"""The host is stopped until the watchdog has tripped, and for at least this long."""
+SCHEDULING_SLACK_S = 0.1
+"""The watchdog's own deadline is exact (the firmware's clock); what the trip can lag behind it
+is the emulator thread's wake-up on a busy machine."""
+
+
+def watchdog_trip(emulator, since: float) -> dict:
+    """The emulator's first watchdog event after wall time `since` (polled: its event log is
+    appended by the emulator thread)."""
+    deadline = time.monotonic() + GUARD_S
+    while time.monotonic() < deadline:
+        for e in list(emulator.events):
+            if e.what == "watchdog" and e.t_wall_s >= since:
+                return {"t_wall_s": e.t_wall_s, **e.detail}
+        time.sleep(0.005)  # polling period of the watch
+    raise AssertionError("the emulator's watchdog did not trip")
+
+
+def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path):
+    scene = fault_scene(tmp_path / "scene.toml", ODR_HZ)
+    emu = EmulatorThread(make_emulator(load_scene(scene), "pty", None, EmulatorConfig(realtime=True), unbounded=True))
+    out = tmp_path / "run.h5"
+    with emu:
+        acq = AcquireProcess(["--port", emu.url, "--speed", str(RATE_RAD_S), "-o", str(out), "--duration", "2.5",
+                              "--reconnect-s", "10"])
+        try:
+            acq.wait_for(lambda phase, n: phase == "recording" and n >= ODR_HZ)
+            t_stop = time.time()
+            os.kill(acq.proc.pid, signal.SIGSTOP)
+            try:
+                trip = watchdog_trip(emu.emulator, t_stop)
+                time.sleep(max(0.0, t_stop + MIN_STALL_S - time.time()))  # the stall itself: the fault injected
+            finally:
+                t_cont = time.time()
+                os.kill(acq.proc.pid, signal.SIGCONT)
+            rc, stdout, err = acq.finish(GUARD_S)
+        finally:
+            acq.kill()
+    summary = emu.emulator.summary()
+    latency_s = trip["t_wall_s"] - t_stop
+    assert rc == 0, err
+    assert trip["reason"] == f"watchdog: no host frame for {WATCHDOG_S * 1000:.0f} ms"
+    # the last host frame came at most one heartbeat before the stop: the trip follows within 0.5 s
+    assert WATCHDOG_S - HEARTBEAT_S - SCHEDULING_SLACK_S <= latency_s <= WATCHDOG_S + SCHEDULING_SLACK_S
+    assert summary["discs_stopped"]
+    with LogReader(out) as log:
+        assert log.complete
+        k = [e["kind"] for e in log.events()]
+        (wd,) = events(log, "watchdog")
+        assert "WATCHDOG" in wd["message"] and wd["host_time_s"] >= t_cont  # seen once the host ran again
+        assert k.count("reconnect") == 1 and k.index("watchdog") < k.index("reconnect")
+        seg = log.segments()
+        assert set(np.unique(seg)) == {0, 1}
+        rate = log.column("samples/disc_rate", 0, log.n_samples)
+        first_after = int(np.argmax(seg == 1))
+        assert np.all(rate[first_after] < 0.95 * RATE_RAD_S)  # the watchdog had stopped the discs
+        at_speed = [e for e in events(log, "at_speed") if e["segment"] == 1]
+        assert len(at_speed) == 1 and at_speed[0]["spin_up_s"] > 0  # and they were spun up again
+        stop = events(log, "stop")[-1]
+        assert stop["outcome"] == "completed" and stop["recorded_s"] >= 2.5
+        seg0 = int((seg == 0).sum())
+        host = log.column("batches/host_time")
+        first_row = log.column("batches/first_row")
+        resumed_s = float(host[np.searchsorted(first_row, first_after)]) - trip["t_wall_s"]
+        check_first_segment(log, scene)
+        n = log.n_samples
+    report(Outcome(
+        fault="host stall (SIGSTOP of rig acquire)", link="serial (pty, real time)", order=50,
+        injected=f"rig acquire stopped (SIGSTOP) for {t_cont - t_stop:.2f} s, then resumed (SIGCONT)",
+        detected=f"rig watchdog tripped {latency_s * 1e3:.0f} ms after the stall began (discs commanded to 0); "
+                 "session: watchdog event, reconnect, segment 1",
+        samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
+        recovery=f"rows again {resumed_s:.2f} s after the trip; at speed again after {at_speed[0]['spin_up_s']:.2f} s "
+                 "of spin-up",
+        extra={"rows_overrun_during_stall": summary["rows_overrun"], "rows_in_segment_0": seg0,
+               "note": "real time: rows due while the link was full (overrun) or the stream off were never sent"}))
+
+
+def check_first_segment(log: LogReader, scene) -> None:
+    """The rows before the stall are the Simulator's (to one count: a real-time session
+    commands the scene's own rate at some model time, which perturbs the model by ~1e-12)."""
+    seg = log.segments()
+    n0 = int((seg == 0).sum())
+    seq = log.column("samples/seq", 0, n0)
+    assert np.all(np.diff(seq) == 1)
+    assert check_rows(_FirstRows(log, n0), scene, counts=1.0) == n0
+
+
+class _FirstRows:
+    """The first `n` rows of a log, as `check_rows` reads a log."""
+
+    def __init__(self, log: LogReader, n: int) -> None:
+        self._log, self.n_samples = log, n
+
+    def segments(self) -> np.ndarray:
+        return self._log.segments()[: self.n_samples]
+
+    def column(self, name: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        return self._log.column(name, start, self.n_samples if stop is None else min(stop, self.n_samples))
