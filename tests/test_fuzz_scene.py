@@ -141,7 +141,11 @@ def test_the_mutations_reach_the_checks(tmp_path):
     """The seeds load, and typical mutations are refused with the key named (the fuzzers
     above explore around files that do load)."""
     for p in SHIPPED:
-        load_scene(p)
+        try:
+            load_scene(p)
+        except SceneError as exc:  # a replay of the shared flight record, where shared/ is absent
+            assert "real_flights" in str(exc) and "no such file" in str(exc), exc
+            assert not (REPO.parent / "shared" / "data" / "real_flights").is_dir()
     base = scene_table(odr_hz=1000.0)
     for key, value, named in [(("rig", "sampling"), math.inf, "sampling"), (("duration_s",), "10", "duration_s"),
                               (("rig", "radius_m"), [1.0, 2.0], "radius_m"), (("motion", "kind"), "warp", "kind")]:
