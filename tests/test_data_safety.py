@@ -17,9 +17,11 @@ import h5py
 import psutil
 import pytest
 
+from acquire_support import AcquireProcess, rig_mock
 from daq.commands.sim import simulate_to_log
 from daq.layout import LogReader, LogWriter
 from mock_hw.model import Simulator, load_scene
+from fault_support import GUARD_S, RATE_RAD_S, fault_scene, rig_command, rig_env
 from mock_support import scene_table, write_scene
 from rigcore.errors import LogFormatError
 from rigcore.riginfo import RigInfo
@@ -190,3 +192,39 @@ def test_the_emulator_listens_on_loopback_by_default(tmp_path, args):
 def test_the_emulator_listens_on_all_interfaces_only_when_told(tmp_path):
     _, ip = _listening_address(["--tcp", "0.0.0.0:0"], tmp_path)
     assert ip == "0.0.0.0"
+
+
+# --- rig acquire and an existing log ---------------------------------------------------------
+def test_acquire_never_replaces_a_log_unless_asked_and_then_only_once_complete(tmp_path):
+    scene_path = fault_scene(tmp_path / "scene.toml", 4000.0)
+    out = tmp_path / "run.h5"
+    simulate_to_log(load_scene(scene_path).with_overrides(duration_s=0.5), out, progress=False)
+    before = out.read_bytes()
+    base = ["--speed", str(RATE_RAD_S), "-o", str(out), "--quiet"]
+    with rig_mock(scene_path, tmp_path, "pty") as mock:
+        refused = subprocess.run(rig_command("acquire", "--port", mock.url, *base, "--duration", "1"), cwd=REPO,
+                                 env=rig_env(), capture_output=True, text=True, timeout=GUARD_S)
+        assert refused.returncode == 2 and "file exists" in refused.stderr and "--overwrite" in refused.stderr
+        assert out.read_bytes() == before
+
+        acq = AcquireProcess(["--port", mock.url, "--speed", str(RATE_RAD_S), "-o", str(out), "--overwrite",
+                              "--duration", "600"])
+        try:
+            # as fast as possible, 150 000 rows take the session longer than its flush interval
+            acq.wait_for(lambda phase, n: phase == "recording" and n >= 150_000)
+            acq.proc.send_signal(signal.SIGKILL)  # mid-run, mid-write
+            acq.proc.wait()
+        finally:
+            acq.kill()
+        assert out.read_bytes() == before  # the old log, untouched
+        with LogReader(out) as log:
+            assert log.complete and log.attr("source") == "sim"
+        (partial,) = tmp_path.glob(".run.h5.partial-*")  # the new one was being written beside it
+        with LogReader(partial) as log:
+            assert not log.complete and log.attr("source") == "acquire" and log.n_samples > 0
+
+        done = subprocess.run(rig_command("acquire", "--port", mock.url, *base, "--overwrite", "--duration", "1"),
+                              cwd=REPO, env=rig_env(), capture_output=True, text=True, timeout=GUARD_S)
+        assert done.returncode == 0, done.stderr
+    with LogReader(out) as log:  # a complete new log replaced it
+        assert log.complete and log.attr("source") == "acquire" and log.n_samples >= 4000
