@@ -195,6 +195,8 @@ def read_session_file(path: Path) -> dict[str, Any]:
         raise SessionError(f"{path}: cannot read the session file ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SessionError(f"{path}: invalid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"{path}: invalid TOML (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
     out = {}
     for key, value in data.items():
         option = OPTION_BY_KEY.get(key)
