@@ -61,6 +61,8 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
         raise CalibrationFileError(f"{file}: cannot read the calibration ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationFileError(f"{file}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise CalibrationFileError(f"{file}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return calibration_from_dict(data, file)
 
 

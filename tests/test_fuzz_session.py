@@ -1,6 +1,6 @@
 """Fuzzing `rig acquire`'s session files (`--config`, daq.session.options): garbage, byte-mutated
 and structurally mutated files give typed settings or a SessionError (a UserError naming the
-file), never another exception."""
+file), never another exception; and calibration files (`--cal`, daq.calfile) on garbage."""
 from __future__ import annotations
 
 import tomllib
@@ -10,6 +10,7 @@ import tomli_w
 from hypothesis import given
 from hypothesis import strategies as st
 
+from daq.calfile import read_calibration
 from daq.session.options import load_settings
 from fuzz_support import fuzz_settings
 from rigcore.errors import UserError
@@ -72,3 +73,14 @@ def test_structurally_mutated_session_files(tmp_path_factory, changes):
     path = tmp_path_factory.mktemp("session") / "s.toml"
     path.write_text(tomli_w.dumps(data))
     load(path)
+
+
+@FUZZ
+@given(st.binary(max_size=300))
+def test_garbage_calibration_files(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("cal") / "cal.toml"
+    path.write_bytes(data)
+    try:
+        read_calibration(path)
+    except UserError as exc:
+        assert str(path) in str(exc)
