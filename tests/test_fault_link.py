@@ -7,7 +7,8 @@ allows, the file closed complete, exit 1).
 - rig gone: `rig mock` is killed and comes back on the same TCP port (a new boot) while the
   session retries;
 - pty closed: `rig mock` ends (its pty goes away) and does not come back: after
-  `--reconnect-s` the session stops, the file complete."""
+  `--reconnect-s` the session stops, the file complete;
+- CAN: the rig leaves the (virtual) bus; the session notices the silence and reconnects."""
 from __future__ import annotations
 
 import signal
@@ -18,8 +19,9 @@ import pytest
 
 from acquire_support import AcquireProcess
 from daq.layout import LogReader
-from fault_support import (GUARD_S, RATE_RAD_S, Outcome, ResettingProxy, check_rows, events, fault_scene,
-                           free_tcp_port, report)
+from fault_support import (GUARD_S, RATE_RAD_S, Outcome, ResettingProxy, can_session, check_rows, events,
+                           fault_scene, free_tcp_port, report)
+from mock_hw.faults import FaultConfig
 from mock_support import RigMockProcess
 
 pytestmark = pytest.mark.timeout(180)
@@ -187,3 +189,37 @@ def test_pty_closed_for_good_stops_cleanly_after_the_reconnect_time(scene, tmp_p
         samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
         recovery=f"no recovery (the rig is gone): clean stop {gave_up_s:.2f} s after the loss, exit 1, file complete",
         extra={}))
+
+
+def test_can_rig_leaving_the_bus_is_a_lost_link_and_a_reconnection(tmp_path):
+    """On python-can's virtual bus the emulator cannot close the host's end: it leaves the channel
+    and joins it again (docs/mock.md). The host hears no rows, gives the link up after its idle
+    timeout and reconnects to the same rig."""
+    scene = fault_scene(tmp_path / "can.toml", 1000.0)
+    s = can_session(scene, tmp_path, FaultConfig(disconnect_at_s=1.0), ["--duration", "2", "--reconnect-s", "10"],
+                    "fault-can-leaves")
+    assert s.rc == 0, s.stderr
+    assert s.summary["injected"]["disconnects"] == 1 and s.summary["discs_stopped"]
+    with LogReader(s.log) as log:
+        k = [e["kind"] for e in log.events()]
+        assert k.count("link_lost") == 1 and k.count("reconnect") == 1 and "reboot" not in k
+        (lost,) = events(log, "link_lost")
+        (again,) = events(log, "reconnect")
+        assert "no samples" in lost["message"]
+        seg = log.segments()
+        seq = log.column("samples/seq", 0, log.n_samples)
+        assert set(np.unique(seg)) == {0, 1}
+        assert np.all(np.diff(seq[seg == 0]) == 1) and np.all(np.diff(seq[seg == 1]) == 1)
+        assert seq[seg == 1][0] > seq[seg == 0][-1]
+        check_rows(log, scene, can=True, counts=1.0)
+        assert events(log, "stop")[-1]["outcome"] == "completed"
+        n = log.n_samples
+        switch_s = host_gap_s(log, 1)
+    report(Outcome(
+        fault="link loss: rig leaves the bus", link="CAN (virtual)", order=43,
+        injected="the rig left the channel at model time 1 s (and joined it again)",
+        detected=f"link_lost ({lost['message'].split(': ', 1)[-1]}); reconnect; segment 1",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery=f"reconnected {again['after_s']:.2f} s after the link was given up; {switch_s:.2f} s host time "
+                 "between the segments' batches (2 s of it the idle timeout that notices the silence)",
+        extra={"wall_s": s.wall_s}))
