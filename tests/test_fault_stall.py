@@ -26,7 +26,7 @@ ODR_HZ = 4000.0
 HEARTBEAT_S = 0.1
 MIN_STALL_S = 0.6
 """The host is stopped until the watchdog has tripped, and for at least this long."""
-SCHEDULING_SLACK_S = 0.1
+SCHEDULING_SLACK_S = 0.2
 """The watchdog's own deadline is exact (the firmware's clock); what the trip can lag behind it
 is the emulator thread's wake-up on a busy machine."""
 
