@@ -155,13 +155,17 @@ def accumulate(t, seq, angle, accel, rate, radius, abs0, block, sat_level, max_g
                    out_sum, out_psi, out_phi, out_sat)
     nb = 0
     left = block - abs0 % block
+    started_i = si[0] != 0
+    t_prev, seq_prev, rows, n_broken, n_lost = sf[0], si[1], si[2], si[3], si[5]
+    sum_t, longest = sf[10], sf[12]
     for i in range(t.shape[0]):
         broken = 0
         lost = 0
         gap_s = 0.0
-        if si[0]:
-            dt = t[i] - sf[0]
-            ds = seq[i] - si[1]
+        ti = t[i]
+        if started_i:
+            dt = ti - t_prev
+            ds = seq[i] - seq_prev
             if ds <= 0 or not (dt > 0.0):
                 broken = 1
             elif ds != 1 or dt > max_gap_s:
@@ -170,40 +174,43 @@ def accumulate(t, seq, angle, accel, rate, radius, abs0, block, sat_level, max_g
                     lost = max(lost, int(dt * odr_hz + 0.5) - 1)
                 lost = max(lost, 1)
                 gap_s = dt
-        if si[2] == 0:
-            sf[11] = t[i]
+        if rows == 0:
+            sf[11] = ti
             sf[13] = gap_s
             si[4] = broken
             si[6] = lost
         else:
-            si[3] += broken
-            si[5] += lost
-            sf[12] = max(sf[12], gap_s)
-        si[2] += 1
-        sf[10] += t[i]
-        si[0] = 1
-        si[1] = seq[i]
-        sf[0] = t[i]
+            n_broken += broken
+            n_lost += lost
+            longest = max(longest, gap_s)
+        rows += 1
+        sum_t += ti
+        started_i = True
+        seq_prev = seq[i]
+        t_prev = ti
         left -= 1
         if left == 0:
             left = block
-            n = si[2]
-            out_n[nb] = n
-            out_t[nb, 0] = sf[10] / n
+            out_n[nb] = rows
+            out_t[nb, 0] = sum_t / rows
             out_t[nb, 1] = sf[11]
-            out_t[nb, 2] = t[i]
-            out_gap[nb, 0] = si[3]
+            out_t[nb, 2] = ti
+            out_gap[nb, 0] = n_broken
             out_gap[nb, 1] = si[4]
-            out_gap[nb, 2] = si[5]
+            out_gap[nb, 2] = n_lost
             out_gap[nb, 3] = si[6]
-            out_gap_s[nb, 0] = sf[12]
+            out_gap_s[nb, 0] = longest
             out_gap_s[nb, 1] = sf[13]
-            si[2] = 0
-            si[3] = 0
-            si[5] = 0
-            sf[10] = 0.0
-            sf[12] = 0.0
+            rows = 0
+            n_broken = 0
+            n_lost = 0
+            sum_t = 0.0
+            longest = 0.0
             nb += 1
+    if t.shape[0]:
+        si[0] = 1
+    sf[0], si[1], si[2], si[3], si[5] = t_prev, seq_prev, rows, n_broken, n_lost
+    sf[10], sf[12] = sum_t, longest
     return nb
 
 
@@ -239,35 +246,39 @@ class BlockHistory:
     def at_stream_start(self) -> bool:
         return self.b0 == 0
 
-    def append(self, t, n, gap, gap_s, psi, phi, sat, terms, anchor) -> None:
-        """Add completed blocks; `sat` are their saturated-reading counts, `gap` their broken steps
-        and lost samples (both also kept as running counts over every step)."""
-        k = len(n)
-        last_sat = self.satc[-1] if len(self) else np.zeros(3, np.int64)
-        last_broken = self.brokenc[-1] if len(self) else 0
-        last_lost = self.lostc[-1] if len(self) else 0
+    def reserve(self, k: int) -> dict:
+        """Room for up to k new blocks after the newest: views (k rows) of every field, for the
+        kernels to write into; `commit` then adds the first of them. `satc` takes the blocks'
+        saturated-reading counts and `gap` their broken steps and lost samples (`brokenc`,
+        `lostc` are filled by `commit`)."""
         size = len(self)
         cap = len(self._buf["n"])
         if self._hi + k > cap:
-            new_cap = max(2 * (size + k), 16)
-            for name, old in self._buf.items():
-                grown = np.empty((new_cap,) + old.shape[1:], old.dtype)
-                grown[:size] = old[self._lo:self._hi]
-                self._buf[name] = grown
-            self._lo, self._hi = 0, size
+            if size + k <= cap:  # room once the trimmed blocks are dropped: reuse the buffers
+                self._compact()
+            else:
+                new_cap = max(2 * (size + k), 16)
+                for name, old in self._buf.items():
+                    grown = np.empty((new_cap,) + old.shape[1:], old.dtype)
+                    grown[:size] = old[self._lo:self._hi]
+                    self._buf[name] = grown
+                self._lo, self._hi = 0, size
+            self._views()
+        return {name: buf[self._hi:self._hi + k] for name, buf in self._buf.items()}
+
+    def commit(self, k: int) -> None:
+        """Add the first k reserved blocks, turning their saturated, broken and lost counts into
+        running counts over every step."""
         lo, hi = self._hi, self._hi + k
         b = self._buf
-        b["t"][lo:hi] = t
-        b["n"][lo:hi] = n
-        b["gap"][lo:hi] = gap
-        b["gap_s"][lo:hi] = gap_s
-        b["psi"][lo:hi] = psi
-        b["phi"][lo:hi] = phi
-        b["satc"][lo:hi] = last_sat + np.cumsum(sat, axis=0)
+        last_sat = b["satc"][lo - 1].copy() if len(self) else np.zeros(3, np.int64)
+        last_broken = b["brokenc"][lo - 1] if len(self) else 0
+        last_lost = b["lostc"][lo - 1] if len(self) else 0
+        satc, gap = b["satc"][lo:hi], b["gap"][lo:hi]
+        np.cumsum(satc, axis=0, out=satc)
+        satc += last_sat
         b["brokenc"][lo:hi] = last_broken + np.cumsum(gap[:, 0] + gap[:, 1])
         b["lostc"][lo:hi] = last_lost + np.cumsum(gap[:, 2] + gap[:, 3])
-        b["terms"][lo:hi] = terms
-        b["anchor"][lo:hi] = anchor
         self._hi = hi
         self._views()
 
@@ -281,11 +292,15 @@ class BlockHistory:
         self.b0 += k
         self._lo += k
         if self._lo > len(self._buf["n"]) // 2:
-            size = len(self)
-            for name, old in self._buf.items():
-                old[:size] = old[self._lo:self._hi].copy()
-            self._lo, self._hi = 0, size
+            self._compact()
         self._views()
+
+    def _compact(self) -> None:
+        """Move the kept blocks to the start of the buffers."""
+        size = len(self)
+        for old in self._buf.values():
+            old[:size] = old[self._lo:self._hi].copy()
+        self._lo, self._hi = 0, size
 
 
 _TOO_FEW = np.uint32(Invalid.TOO_FEW_SAMPLES)

@@ -78,6 +78,7 @@ class DemodEstimator(Estimator):
         self._part = np.zeros((3, 19))
         self._radius = np.asarray(rig.radius_m, np.float64)
         self._acc = np.zeros((3, n_t))
+        self._out_sum = np.empty((0, 3, self._nbase))
         self._anchor = np.zeros(1)
         self._slack = REVERSAL_SLACK_COUNTS * 2.0 * math.pi / rig.encoder_cpr
         self._grid = OutputGrid(params.rate_hz)
@@ -90,20 +91,18 @@ class DemodEstimator(Estimator):
             return Estimates.empty()
         p = self.params
         cap = n // self.block + 2
-        out_sum = np.empty((cap, 3, self._nbase))
-        out_t = np.empty((cap, 3))
-        out_n = np.empty(cap, np.int64)
-        out_gap = np.empty((cap, 4), np.int64)
-        out_gap_s = np.empty((cap, 2))
-        out_psi, out_phi = np.empty((cap, 3)), np.empty((cap, 3))
-        out_sat = np.empty((cap, 3), np.int64)
+        if len(self._out_sum) < cap:
+            self._out_sum = np.empty((cap, 3, self._nbase))
+        out_sum = self._out_sum
+        bh = self._bh
+        o = bh.reserve(cap)
         nb = blocks.accumulate(np.ascontiguousarray(batch.t_s, np.float64), np.ascontiguousarray(batch.seq, np.int64),
                                np.ascontiguousarray(batch.angle_rad, np.float64),
                                np.ascontiguousarray(batch.accel_m_s2, np.float64),
                                np.ascontiguousarray(batch.disc_rate_rad_s, np.float64), self._radius, self._rows,
                                self.block, p.saturation_level_m_s2(self.rig), self._gap_s, float(self.rig.odr_hz),
-                               p.harmonics_2w, self._sf, self._si, self._part, out_sum, out_t, out_n, out_gap,
-                               out_gap_s, out_psi, out_phi, out_sat)
+                               p.harmonics_2w, self._sf, self._si, self._part, out_sum, o["t"], o["n"], o["gap"],
+                               o["gap_s"], o["psi"], o["phi"], o["satc"])
         if self._rows == 0:
             self._grid.take(float(batch.t_s[0]), -math.inf)
             # until a window is full, label estimates half a nominal window back, so t_s is monotonic
@@ -113,13 +112,9 @@ class DemodEstimator(Estimator):
         self._rows += n
         if nb == 0:
             return Estimates.empty()
-        bh = self._bh
-        terms = np.empty((nb, 3, len(self._design.term_k)))
-        anchors = np.empty(nb)
-        lsq.block_terms(out_sum[:nb], out_n[:nb].astype(np.float64), out_t[:nb, 0], bh.b0 + len(bh), SUPERBLOCK,
-                        self._acc, self._anchor, self._design.term_k, self._src, terms, anchors)
-        bh.append(out_t[:nb], out_n[:nb], out_gap[:nb], out_gap_s[:nb], out_psi[:nb], out_phi[:nb], out_sat[:nb],
-                  terms, anchors)
+        lsq.block_terms(out_sum[:nb], o["n"][:nb].astype(np.float64), o["t"][:nb, 0], bh.b0 + len(bh), SUPERBLOCK,
+                        self._acc, self._anchor, self._design.term_k, self._src, o["terms"][:nb], o["anchor"][:nb])
+        bh.commit(nb)
         out = self._estimate(self._grid.take(None, float(bh.t[-1, 2])))
         bh.trim()
         return out
