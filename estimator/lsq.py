@@ -224,6 +224,15 @@ def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
     """
     p = gcoef.shape[0]
     width = gcoef.shape[2]
+    if p == 6 and width == 2:  # the default basis, with its sizes known to the compiler (unrolled loops)
+        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, 6, 2)
+    else:
+        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, p, width)
+
+
+@numba.njit(inline="always")
+def _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, p, width):
+    """`fit` for a basis of p functions, normal-matrix entries of up to `width` terms."""
     g = np.zeros((p, p))
     rhs = np.zeros(p)
     low = np.zeros((p, p))
