@@ -116,7 +116,7 @@ def conditions(quick: bool = False) -> list[Condition]:
         Condition("jitter", "sample timing jitter (RMS)", "s",
                   pick((1e-7, 1e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3)), baseline=0.0,
                   overrides=lambda v: _sensors(jitter_s=v)),
-        Condition("encoder_cpr", "encoder resolution (counts per revolution, floored)", "counts",
+        Condition("encoder_cpr", "encoder resolution (counts per revolution, rounded to the nearest count)", "counts",
                   pick((16384, 8192, 4096, 2048, 1024, 512, 256)), baseline=65536,
                   overrides=lambda v: {"rig": {"encoder_cpr": int(v), "encoder_quantise": v != 65536}}),
         Condition("body_rate", "body rate about (1, 1, 1)/sqrt(3): cross-axis rates on every disc", "rad/s",
