@@ -122,10 +122,12 @@ def _encoder(method: str, floor: float, delay_s: float) -> Expectation:
     if method == "strapdown":
         return Expectation(None, "no encoder")
     return Expectation(
-        G * math.pi / (math.sqrt(6.0) * _excess(floor)),
-        "floored counts lag the true angle by half a count on average, pi/cpr: the fit rotates gravity into "
-        "the in-plane axes, g pi / (2 cpr) on X and Y (RMS over axes g pi / (sqrt 6 cpr)); a steady bias, "
-        "not flagged (reporting the count centre removes it)")
+        None,
+        "counts name the centre of their interval (rounded to the nearest count), so the angle error is "
+        "uniform within +-pi/cpr with zero mean: gravity in the disc plane leaks as extra noise of variance "
+        "g^2 pi^2 / (6 cpr^2) per sample, which doubles the error when it reaches 3 sigma^2, at "
+        "cpr = g pi / (3 sqrt(2) sigma) (73 counts for sigma = 0.1 m/s^2: below the sweep); not flagged "
+        "(it is noise, not a bias)")
 
 
 def _body_rate(method: str, floor: float, delay_s: float) -> Expectation:
