@@ -111,7 +111,7 @@ class ResettingProxy:
 
     def __init__(self, rig_port: int, reset_after_bytes: int) -> None:
         self._rig_port = rig_port
-        self._reset_after = reset_after_bytes
+        self.reset_after_bytes = reset_after_bytes
         self._listener = socket.create_server(("127.0.0.1", 0))
         self.url = f"socket://127.0.0.1:{self._listener.getsockname()[1]}"
         self.resets = 0
@@ -146,7 +146,7 @@ class ResettingProxy:
                     key.data.sendall(data)
                     if key.fileobj is rig:
                         from_rig += len(data)
-                if reset and from_rig >= self._reset_after:
+                if reset and from_rig >= self.reset_after_bytes:
                     host.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
                     self.resets += 1
                     self.reset_wall_s = time.time()
@@ -179,11 +179,12 @@ def boot_of(scene: Path, reboot_at_s: float) -> tuple[int, float]:
 
 
 def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] | None = None,
-               can: bool = False, counts: float = 0.5) -> int:
+               can: bool = False, counts: float = 0.5, segments: set[int] | None = None) -> int:
     """Every stored row is the Simulator's row for its sequence number (same scene and seed),
     after the wire's quantisation: device time to 0.5 us, accel and angle to `counts` (half a
     count: exact). `boots` maps a segment to the boot it belongs to (first model index and model
-    time, see `boot_of`); segments not given continue the first boot. Returns the rows checked.
+    time, see `boot_of`); segments not given continue the first boot. `segments`: check only
+    those. Returns the rows checked.
 
     After a reconnection to the same boot use `counts=1`: the rig stopped the discs when the
     host was lost and the new host commanded them again at the same model time, which perturbs
@@ -191,24 +192,25 @@ def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] 
     boots = boots or {}
     n = log.n_samples
     seg = log.segments()
-    seq = log.column("samples/seq", 0, n)
-    t = log.column("samples/t", 0, n)
-    index, t0 = np.array(seq), np.zeros(n)
+    mine = np.isin(seg, list(segments)) if segments is not None else np.ones(n, dtype=bool)
+    seq = log.column("samples/seq", 0, n)[mine]
+    t = log.column("samples/t", 0, n)[mine]
+    index, t0 = np.array(seq), np.zeros(len(seq))
     for s, (first, at_s) in boots.items():
-        index[seg == s] += first
-        t0[seg == s] = at_s
+        index[seg[mine] == s] += first
+        t0[seg[mine] == s] = at_s
     sim = Simulator(load_scene(scene), unbounded=True)
     ref = sim.next_block(int(index.max()) + 1).samples
     info = sim.rig_info()
     lsb = info.accel_lsb_m_s2
     assert np.max(np.abs(t - (ref.t_s[index] - t0))) <= 0.5e-6 * (1 + 1e-9) + 1e-9
-    assert np.max(np.abs(log.column("samples/accel", 0, n) - ref.accel_m_s2[index])) <= counts * lsb * (1 + 1e-9)
-    angle_err = wrapped_counts_error(log.column("samples/angle", 0, n), ref.angle_rad[index], info.encoder_cpr)
+    assert np.max(np.abs(log.column("samples/accel", 0, n)[mine] - ref.accel_m_s2[index])) <= counts * lsb * (1 + 1e-9)
+    angle_err = wrapped_counts_error(log.column("samples/angle", 0, n)[mine], ref.angle_rad[index], info.encoder_cpr)
     assert np.max(angle_err) <= counts + 1e-6
     if not can:  # CAN carries rates in 0.01 rad/s, held per disc: compared elsewhere
-        assert np.max(np.abs(log.column("samples/disc_rate", 0, n) - ref.disc_rate_rad_s[index])) <= 1e-4
+        assert np.max(np.abs(log.column("samples/disc_rate", 0, n)[mine] - ref.disc_rate_rad_s[index])) <= 1e-4
     assert np.ptp(ref.accel_m_s2[index, 2]) > 1e3 * lsb  # the rows differ: the check has teeth
-    return n
+    return int(mine.sum())
 
 
 def events(log: LogReader, kind: str) -> list[dict]:

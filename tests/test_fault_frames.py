@@ -43,13 +43,13 @@ def stored(log: LogReader) -> np.ndarray:
     return seq
 
 
-def account(seq: np.ndarray, log: LogReader) -> tuple[int, int, int]:
-    """(rows missing before the first stored row, between first and last (all as gap events),
-    after the last) of a stream numbered from 0."""
+def account(seq: np.ndarray, log: LogReader) -> tuple[int, int]:
+    """(rows missing before the first stored row, rows missing between the first and the last)
+    of a stream numbered from 0; the latter are all in gap events, one per jump."""
     inside = int(seq[-1] - seq[0] + 1 - len(seq))
     assert gap_rows(log) == inside
     assert len(events(log, "gap")) == int(np.count_nonzero(np.diff(seq) > 1))
-    return int(seq[0]), inside, 0
+    return int(seq[0]), inside
 
 
 def completed(s) -> None:
@@ -77,7 +77,7 @@ def test_serial_bit_errors_reject_every_damaged_frame(serial_scene, tmp_path, be
     with LogReader(s.log) as log:
         n = check_rows(log, serial_scene)  # nothing damaged was stored
         seq = stored(log)
-        lead, inside, _ = account(seq, log)
+        lead, inside = account(seq, log)
         trail = s.summary["rows_sent"] - 1 - int(seq[-1])
         assert lead + inside + trail + n == s.summary["rows_sent"]
         lost = s.summary["rows_sent"] - n
@@ -117,7 +117,7 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
     with LogReader(s.log) as log:
         n = check_rows(log, can_scene, can=True)
         seq = stored(log)
-        lead, inside, _ = account(seq, log)
+        lead, inside = account(seq, log)
         corrupted_rows = inj["by_class"]["stream"].get("frames_corrupted", 0)  # one row per frame hit
         assert corrupted_rows > 0
         # a row is lost when any of its four frames was hit (two hits may share a row)
@@ -150,7 +150,7 @@ def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path
     with LogReader(s.log) as log:
         n = check_rows(log, serial_scene)
         seq = stored(log)
-        lead, inside, _ = account(seq, log)
+        lead, inside = account(seq, log)
         trail = s.summary["rows_sent"] - 1 - int(seq[-1])
         assert s.summary["rows_sent"] - n == lead + inside + trail == inj["sample_rows_dropped"]
         assert duplicate_rows(log) == inj["sample_rows_duplicated"]  # every repeat removed, counted
@@ -177,7 +177,7 @@ def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
     with LogReader(s.log) as log:
         n = check_rows(log, can_scene, can=True)
         seq = stored(log)
-        lead, inside, _ = account(seq, log)
+        lead, inside = account(seq, log)
         assert math.ceil(stream["frames_dropped"] / 4) <= lead + inside <= stream["frames_dropped"]
         counts = decoder_counts(log)
         assert counts.get("duplicate_frames", 0) == stream["frames_duplicated"]  # every repeat seen and dropped

@@ -94,7 +94,7 @@ def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path):
 
 
 def proxy_bytes(proxy: ResettingProxy) -> str:
-    return f"{proxy._reset_after:,}".replace(",", " ")
+    return f"{proxy.reset_after_bytes:,}".replace(",", " ")
 
 
 def test_rig_gone_and_back_on_the_same_port_is_a_reconnection_and_a_reboot(scene, tmp_path):

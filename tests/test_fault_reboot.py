@@ -114,7 +114,6 @@ def test_can_reboot_streaming_on_is_a_new_segment(can_scene, tmp_path):
                     ["--duration", "2.5"], "fault-reboot")
     assert s.rc == 0, s.stderr
     boot = boot_of(can_scene, REBOOT_AT_S)
-    seg = None
     with LogReader(s.log) as log:
         seg = log.segments()
         seq = log.column("samples/seq", 0, log.n_samples)

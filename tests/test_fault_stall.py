@@ -107,20 +107,6 @@ def check_first_segment(log: LogReader, scene) -> None:
     """The rows before the stall are the Simulator's (to one count: a real-time session
     commands the scene's own rate at some model time, which perturbs the model by ~1e-12)."""
     seg = log.segments()
-    n0 = int((seg == 0).sum())
-    seq = log.column("samples/seq", 0, n0)
+    seq = log.column("samples/seq", 0, log.n_samples)[seg == 0]
     assert np.all(np.diff(seq) == 1)
-    assert check_rows(_FirstRows(log, n0), scene, counts=1.0) == n0
-
-
-class _FirstRows:
-    """The first `n` rows of a log, as `check_rows` reads a log."""
-
-    def __init__(self, log: LogReader, n: int) -> None:
-        self._log, self.n_samples = log, n
-
-    def segments(self) -> np.ndarray:
-        return self._log.segments()[: self.n_samples]
-
-    def column(self, name: str, start: int = 0, stop: int | None = None) -> np.ndarray:
-        return self._log.column(name, start, self.n_samples if stop is None else min(stop, self.n_samples))
+    assert check_rows(log, scene, counts=1.0, segments={0}) == len(seq)
