@@ -135,7 +135,7 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
         recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside,
                "not_recorded_after_last": s.summary["rows_sent"] - 1 - int(seq[-1]),
-               "note": "rows queued behind the STOP_STREAM acknowledgement are not recorded on CAN"}))
+               "note": "rows in flight after the STOP_STREAM acknowledgement are taken too"}))
 
 
 DROP_RATE, DUPLICATE_RATE = 0.01, 0.01

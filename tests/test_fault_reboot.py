@@ -130,7 +130,7 @@ def test_can_reboot_streaming_on_is_a_new_segment(can_scene, tmp_path):
         detected=f"1 reboot event (seq {reboot['last_seq']} -> {reboot['first_seq']}); segment 1",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"at once: {switch_s * 1e3:.1f} ms host time between the segments' batches",
-        extra={"wall_s": s.wall_s, "note": "rows queued behind the STOP_STREAM acknowledgement are not recorded on CAN"}))
+        extra={"wall_s": s.wall_s, "note": "rows in flight after the STOP_STREAM acknowledgement are taken too"}))
 
 
 def log_rows(path) -> int:
