@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from pathlib import Path
 
 import tomli_w
@@ -14,6 +13,7 @@ from estimator.calibration.model import DISC_KEYS, FORMAT_VERSION
 from rigcore.constants import AXES
 from rigcore.errors import UserError
 from rigcore.riginfo import RigInfo
+from rigcore.tomlfile import read_toml
 
 FORMAT_NAME = "rig-calibration"
 _TOP_KEYS = ("format", "format_version", "serial_number", "created_utc", "software_version", "nominal_radius_m",
@@ -53,17 +53,7 @@ def write_calibration(path: str | os.PathLike, cal: Calibration, *, overwrite: b
 
 def read_calibration(path: str | os.PathLike) -> Calibration:
     """Read and validate a calibration file; CalibrationFileError names the file and the key."""
-    file = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise CalibrationFileError(f"{file}: cannot read the calibration ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CalibrationFileError(f"{file}: invalid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise CalibrationFileError(f"{file}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return calibration_from_dict(data, file)
+    return calibration_from_dict(read_toml(path, CalibrationFileError, "calibration"), str(path))
 
 
 def calibration_from_dict(data: dict, file: str) -> Calibration:

@@ -667,9 +667,8 @@ class EstimatesWriter(_ClosesOnExit):
 
 
 
-def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray]:
-    """The /estimates/<method> columns (t, accel, omega, valid, reason) of a reprocessing output
-    (format rig-estimates); LogFormatError if the file is not one or lacks the method."""
+def _open_estimates_file(path: str | os.PathLike) -> h5py.File:
+    """A reprocessing output (format rig-estimates), open for reading; LogFormatError if not one."""
     path = Path(path)
     if not path.is_file():
         raise LogFormatError(f"{path}: no such file")
@@ -677,9 +676,17 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
         f = h5py.File(path, "r")
     except OSError as exc:
         raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
-    with f:
-        if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
-            raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
+    if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
+        found = f.attrs.get("format")
+        f.close()
+        raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {found!r})")
+    return f
+
+
+def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray]:
+    """The /estimates/<method> columns (t, accel, omega, valid, reason) of a reprocessing output
+    (format rig-estimates); LogFormatError if the file is not one or lacks the method."""
+    with _open_estimates_file(path) as f:
         key = f"estimates/{method}"
         if key not in f:
             raise LogFormatError(f"{path}: has no /{key}")
@@ -690,14 +697,5 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
 
 def estimate_methods_in(path: str | os.PathLike) -> list[str]:
     """The methods in a reprocessing output (format rig-estimates), for `read_estimates`."""
-    path = Path(path)
-    if not path.is_file():
-        raise LogFormatError(f"{path}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
-    with f:
-        if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
-            raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {f.attrs.get('format')!r})")
+    with _open_estimates_file(path) as f:
         return list(f.get("estimates", {}).keys())

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from rigcore.errors import UserError
+from rigcore.tomlfile import read_toml
 
 
 class SessionError(UserError):
@@ -188,15 +188,7 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
 
 def read_session_file(path: Path) -> dict[str, Any]:
     """The session file's settings, checked key by key (unknown key, bad value: SessionError)."""
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read the session file ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SessionError(f"{path}: invalid TOML ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise SessionError(f"{path}: invalid TOML (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    data = read_toml(path, SessionError, "session file")
     out = {}
     for key, value in data.items():
         option = OPTION_BY_KEY.get(key)

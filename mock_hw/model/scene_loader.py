@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 
 from rigcore.constants import AXES
 from rigcore.errors import SceneError
+from rigcore.tomlfile import read_toml
 
 from .replay import read_replay_csv
 from .scene import (
@@ -155,16 +155,7 @@ class _Table:
 
 def read_scene_toml(path) -> dict:
     """The parsed TOML of a scene file; SceneError naming the file if it cannot be read."""
-    file = str(path)
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except OSError as e:
-        raise SceneError(f"{file}: cannot read scene: {e.strerror or e}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{file}: invalid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise SceneError(f"{file}: invalid TOML: not UTF-8 text ({e.reason} at byte {e.start})") from None
+    return read_toml(path, SceneError, "scene")
 
 
 def load_scene(path) -> Scene:
