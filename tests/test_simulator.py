@@ -405,7 +405,7 @@ def test_quadcopter_rates_and_specific_force_follow_the_attitude():
 def test_default_quadcopter_is_a_few_rad_s_with_acceleration_mostly_below_5_hz():
     b = run(scene("", duration_s=60.0, motion='kind = "quadcopter"'))
     w = b.truth_omega_rad_s
-    assert 1.0 < np.abs(w).max() < 6.0
+    assert np.abs(w).max() > 1.0 and np.abs(w).max() < 6.0
     a = b.truth_accel_m_s2 - b.truth_accel_m_s2.mean(axis=0)
     spec = np.abs(np.fft.rfft(a, axis=0)) ** 2
     f = np.fft.rfftfreq(len(a), 1 / ODR)
