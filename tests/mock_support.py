@@ -65,7 +65,27 @@ def wrapped_counts_error(angle_rad: np.ndarray, ref_rad: np.ndarray, cpr: int) -
     return np.abs(d) * cpr / (2 * np.pi)
 
 
-class RawSerial:
+class _Peer:
+    """Frames decoded by `_poll` into `_pending`, taken in arrival order by `next`."""
+
+    _pending: list[Frame]
+
+    def _poll(self) -> None:
+        raise NotImplementedError
+
+    def next(self, want, timeout_s: float = REPLY_TIMEOUT_S) -> Frame:
+        """The next received frame for which want(frame) holds (others are skipped)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            while self._pending:
+                f = self._pending.pop(0)
+                if want(f):
+                    return f
+            self._poll()
+        raise AssertionError("no such frame from the rig")
+
+
+class RawSerial(_Peer):
     """The serial protocol by hand (pyserial + the codec), no driver in between."""
 
     def __init__(self, url: str) -> None:
@@ -86,22 +106,11 @@ class RawSerial:
     def _poll(self) -> None:
         self._pending += self.decoder.feed(self.port.read(max(4096, self.port.in_waiting)))
 
-    def next(self, want, timeout_s: float = REPLY_TIMEOUT_S) -> Frame:
-        """The next received frame for which want(frame) holds (others are skipped)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            while self._pending:
-                f = self._pending.pop(0)
-                if want(f):
-                    return f
-            self._poll()
-        raise AssertionError("no such frame from the rig")
-
     def close(self) -> None:
         self.port.close()
 
 
-class RawCan:
+class RawCan(_Peer):
     """The CAN mapping by hand on a python-can bus (slcan or virtual). Received frames are seen
     two ways: decoded (`next`) and raw (`next_raw`), each in arrival order."""
 
@@ -127,17 +136,6 @@ class RawCan:
         if m is not None:
             self._raw.append(m)
             self._pending += self.decoder.feed(m.arbitration_id, bytes(m.data))
-
-    def next(self, want, timeout_s: float = REPLY_TIMEOUT_S) -> Frame:
-        """The next decoded message for which want(frame) holds (others are skipped)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            while self._pending:
-                f = self._pending.pop(0)
-                if want(f):
-                    return f
-            self._poll()
-        raise AssertionError("no such frame from the rig")
 
     def next_raw(self, ids: set[int], timeout_s: float = REPLY_TIMEOUT_S) -> can.Message:
         """The next received CAN frame with an id in `ids` (others are skipped)."""
