@@ -101,6 +101,9 @@ class Rig(ABC):
         self.heartbeat_period_s = heartbeat_period_s
         self.info: RigInfo | None = None
         self.last_status: Status | None = None
+        self._fault_flags_seen = 0
+        """Fault flags already reported as events since the last INFO (HELLO clears the rig's)."""
+        self._hello_answered = False
         self.events: list[RigEvent] = []
         self._events_taken = 0
         self._stats = RigStats()
@@ -377,6 +380,8 @@ class Rig(ABC):
         if isinstance(msg, Samples):
             self._on_samples(msg)
         elif isinstance(msg, (Ack, Nak, Info)):
+            if isinstance(msg, Info):  # the rig cleared its latched faults before answering
+                self._hello_answered, self._fault_flags_seen = True, 0
             self._replies.put(msg)
         elif isinstance(msg, Status):
             self._on_status(msg)
@@ -403,12 +408,15 @@ class Rig(ABC):
         self._rows_arrived.set()
 
     def _on_status(self, msg: Status) -> None:
-        prev = self.last_status
+        """Faults new since the last STATUS are events: `fault`, or `latched_fault` when the rig
+        reports them before answering this host's first HELLO (left from before this link)."""
         self.last_status = msg
         self._stats.status_received += 1
-        new_faults = msg.fault_flags & ~(prev.fault_flags if prev else 0)
+        new_faults = msg.fault_flags & ~self._fault_flags_seen
+        self._fault_flags_seen = msg.fault_flags
         if new_faults:
-            self._event("fault", f"{fault_names(new_faults)}: {msg.reason}" if msg.reason else fault_names(new_faults))
+            text = f"{fault_names(new_faults)}: {msg.reason}" if msg.reason else fault_names(new_faults)
+            self._event("fault" if self._hello_answered else "latched_fault", text)
         if msg.state == State.FAULT and self._streaming:
             self._end_stream()
 

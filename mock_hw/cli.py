@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -60,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                            "prints the socket:// URL")
     link.add_argument("--slcan-pty", dest="transport", action="store_const", const="slcan-pty",
                       help="CAN mapping through an emulated slcan adapter on a pty; prints its path")
+    p.add_argument("--link", type=Path, metavar="PATH",
+                   help="with --pty or --slcan-pty: a symlink PATH to the pty, kept pointing at the "
+                        "current one and removed on exit; PATH is printed instead of the pty")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--realtime", dest="fast", action="store_false",
                       help="model clock follows the wall clock (default)")
@@ -101,6 +105,34 @@ def _announce(url: str) -> None:
     print(url, flush=True)
 
 
+class PtyLink:
+    """A stable name for the emulator's pty, as udev gives a real adapter one: a host that
+    reopens the name after the rig is gone finds nothing, never a pty another program got
+    with the same number."""
+
+    def __init__(self, path: Path) -> None:
+        if path.is_symlink() or path.exists():
+            raise UserError(f"--link: {path} already exists (another rig mock may be using it; if not, remove it)")
+        if not path.parent.is_dir():
+            raise UserError(f"--link: folder {path.parent} does not exist")
+        self.path = path
+        self._target: str | None = None
+
+    def announce(self, pty_path: str) -> None:
+        """Points the link at `pty_path` atomically (a new symlink renamed over the old one),
+        then prints the link's path: each stdout line is what to open from then on."""
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}")
+        os.symlink(pty_path, tmp)
+        os.replace(tmp, self.path)
+        self._target = pty_path
+        _announce(str(self.path))
+
+    def remove(self) -> None:
+        """Removes the link if it is still the one this process made."""
+        if self._target is not None and self.path.is_symlink() and os.readlink(self.path) == self._target:
+            self.path.unlink()
+
+
 def run(args: argparse.Namespace) -> int:
     scene, scene_faults = load_mock_scene(args.scene)
     scene = scene.with_overrides(duration_s=args.duration, seed=args.seed)
@@ -109,14 +141,20 @@ def run(args: argparse.Namespace) -> int:
     kind = "tcp" if args.tcp is not None else args.transport
     if args.fault_log is not None and not args.fault_log.parent.is_dir():
         raise UserError(f"--fault-log: folder {args.fault_log.parent} does not exist")
+    if args.link is not None and kind == "tcp":
+        raise UserError("--link applies to --pty and --slcan-pty, not --tcp")
+    link = PtyLink(args.link) if args.link is not None else None
     unbounded = args.duration is None and scene.motion.kind != "replay"  # a replay ends with its file
-    emulator = make_emulator(scene, kind, args.tcp, config, unbounded=unbounded, on_new_url=_announce)
+    announce = _announce if link is None else link.announce
+    emulator = make_emulator(scene, kind, args.tcp, config, unbounded=unbounded, on_new_url=announce)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        _announce(emulator.transport.url)
+        announce(emulator.transport.url)
         emulator.serve(stop)
     finally:
+        if link is not None:
+            link.remove()
         emulator.transport.close()
         for s, h in previous.items():
             signal.signal(s, h)

@@ -89,7 +89,7 @@ class RawSerial(_Peer):
     """The serial protocol by hand (pyserial + the codec), no driver in between."""
 
     def __init__(self, url: str) -> None:
-        self.port = serial.serial_for_url(url, timeout=0.02)
+        self.port = serial.serial_for_url(url, timeout=0.02, exclusive=True)  # as the driver: one host per port
         self.decoder = FrameDecoder()
         self.seq = 0
         self._pending: list[Frame] = []

@@ -163,6 +163,21 @@ def test_fault_status_while_streaming_ends_the_stream_and_is_an_event():
     assert [(e.kind, e.detail) for e in rig.events] == [("fault", "WATCHDOG: watchdog: no host frame for 500 ms")]
 
 
+def test_a_fault_reported_before_the_first_info_is_latched_not_new():
+    """A rig that tripped its watchdog under the previous link says so before HELLO clears it
+    (a fast reconnection); the same flag raised after the INFO is a fault of this link."""
+    latched = Status(State.FAULT, Fault.WATCHDOG, (0.0, 0.0, 0.0), "host link closed")
+    fault = Status(State.FAULT, Fault.WATCHDOG, (0.0, 0.0, 0.0), "watchdog: no host frame for 500 ms")
+    script = [(Hello(), [latched, info_reply(RIG)]), (StartStream(), [ack(), rows(0, 5, 0), fault]), *CLOSE]
+    with PtyPeer(script) as peer:
+        with serial_rig(peer) as rig:
+            rig.start_stream()
+            assert sum(len(b) for b in rig.batches(idle_timeout_s=5.0)) == 5
+        peer.check()
+    assert [(e.kind, e.detail) for e in rig.events] == [("latched_fault", "WATCHDOG: host link closed"),
+                                                         ("fault", "WATCHDOG: watchdog: no host frame for 500 ms")]
+
+
 def test_gap_duplicate_and_reboot_are_counted():
     script = [
         (Hello(), [info_reply(RIG)]),

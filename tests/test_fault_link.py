@@ -6,8 +6,8 @@ allows, the file closed complete, exit 1).
   (RST) after a set number of bytes; the session reconnects through it to the same rig;
 - rig gone: `rig mock` is killed and comes back on the same TCP port (a new boot) while the
   session retries;
-- pty closed: `rig mock` ends (its pty goes away) and does not come back: after
-  `--reconnect-s` the session stops, the file complete;
+- pty closed: `rig mock` ends (its pty and its `--link` name go away) and does not come back:
+  after `--reconnect-s` the session stops, the file complete;
 - CAN: the rig leaves the (virtual) bus; the session notices the silence and reconnects."""
 from __future__ import annotations
 
@@ -153,7 +153,9 @@ def test_rig_gone_and_back_on_the_same_port_is_a_reconnection_and_a_reboot(scene
 
 def test_pty_closed_for_good_stops_cleanly_after_the_reconnect_time(scene, tmp_path):
     reconnect_s = 1.5
-    mock = RigMockProcess(scene, ["--pty", "--fast", "--batch-ms", "10"], tmp_path / "mock.json")
+    # by its link: the freed pty's number may go to another program's pty while the session retries
+    link = ["--pty", "--link", str(tmp_path / "rig.tty"), "--fast", "--batch-ms", "10"]
+    mock = RigMockProcess(scene, link, tmp_path / "mock.json")
     out = tmp_path / "run.h5"
     try:
         acq = acquire(mock.url, out, "--duration", "600", "--reconnect-s", str(reconnect_s))

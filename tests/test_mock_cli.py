@@ -63,7 +63,9 @@ def test_bad_option_is_one_line_exit_2(scene_path, args, needle):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_discs_closes_pty_and_exits_0(scene_path, tmp_path, sig):
-    mock = RigMockProcess(scene_path, ["--pty", "--realtime"], tmp_path / "log.json")
+    link = tmp_path / "rig.tty"
+    mock = RigMockProcess(scene_path, ["--pty", "--link", str(link), "--realtime"], tmp_path / "log.json")
+    assert mock.url == str(link) and os.readlink(link).startswith("/dev/")
     c = RawSerial(mock.url)
     c.send(Hello())
     c.next(lambda f: isinstance(f.msg, Info))
@@ -79,7 +81,7 @@ def test_signal_stops_discs_closes_pty_and_exits_0(scene_path, tmp_path, sig):
     assert stop["detail"]["targets_rad_s"] == [30.0, 40.0, 50.0] and stop["detail"]["streaming"]
     assert s["discs_stopped"] and s["state"] != "STREAMING"
     assert "discs stopped" in err.strip().splitlines()[-1]
-    assert not os.path.exists(mock.url)
+    assert not os.path.lexists(link)  # the pty's own number may already be another program's
 
 
 def test_realtime_rows_come_as_wall_time_passes_and_are_the_simulators(scene_path, tmp_path):
@@ -105,8 +107,15 @@ def test_realtime_rows_come_as_wall_time_passes_and_are_the_simulators(scene_pat
     assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[seq])) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
 
 
-def test_pty_disconnect_announces_a_new_pty_on_the_next_line(scene_path, tmp_path):
-    mock = RigMockProcess(scene_path, ["--pty", "--fast", "--disconnect-at", "0.5"], tmp_path / "log.json")
+@pytest.mark.parametrize("by_link", [False, True], ids=["pty path", "--link"])
+def test_pty_disconnect_announces_what_to_open_next_on_the_next_line(scene_path, tmp_path, by_link):
+    """The new pty is made while the old one is still open (so it has another number); with
+    --link the link is repointed at it, printed again, and removed on exit."""
+    link = tmp_path / "rig.tty"
+    mock = RigMockProcess(scene_path, ["--pty", "--fast", "--disconnect-at", "0.5",
+                                       *(["--link", str(link)] if by_link else [])], tmp_path / "log.json")
+    first = os.readlink(link) if by_link else mock.url
+    assert mock.url == (str(link) if by_link else first)
     c = RawSerial(mock.url)
     c.send(Hello())
     c.send(StartStream())
@@ -114,14 +123,25 @@ def test_pty_disconnect_announces_a_new_pty_on_the_next_line(scene_path, tmp_pat
         while True:
             c.next(lambda f: isinstance(f.msg, Samples))
     c.close()
-    new_url = mock.proc.stdout.readline().strip()  # the kernel may hand out the same number again
-    assert new_url.startswith("/dev/")
+    new_url = mock.proc.stdout.readline().strip()
+    assert new_url == mock.url if by_link else new_url.startswith("/dev/")
+    assert (os.readlink(link) if by_link else new_url) != first
     c2 = RawSerial(new_url)
     c2.send(Hello())
     assert isinstance(c2.next(lambda f: isinstance(f.msg, Info)).msg, Info)
     c2.close()
     rc, s, err = mock.stop()
-    assert rc == 0 and s["injected"]["disconnects"] == 1 and s["clients"] == 2
+    assert rc == 0 and s["injected"]["disconnects"] == 1 and s["clients"] == 2, err
+    assert not os.path.lexists(link)
+
+
+def test_link_is_refused_for_tcp_and_over_an_existing_path(scene_path, tmp_path):
+    one_line_error(rig_mock("--scene", str(scene_path), "--tcp", "--link", str(tmp_path / "x")), "--link", "--tcp")
+    taken = tmp_path / "taken"
+    taken.write_text("")
+    one_line_error(rig_mock("--scene", str(scene_path), "--link", str(taken)), "--link", "already exists")
+    assert taken.read_text() == ""
+    one_line_error(rig_mock("--scene", str(scene_path), "--link", str(tmp_path / "no" / "x")), "does not exist")
 
 
 def test_fast_stream_is_row_for_row_what_rig_sim_writes(scene_path, tmp_path):

@@ -145,7 +145,6 @@ def test_bit_errors_never_reach_the_samples(scene_path, reference):
     assert len(reference[0]) - len(np.unique(seq)) >= inj["sample_rows_corrupted"]
 
 
-@pytest.mark.flaky(reruns=2)  # on a loaded 2-core machine the emulator has (rarely) closed the pty mid-stream: cause not found yet
 def test_same_seed_same_losses_other_seed_other_losses(scene_path):
     def missing(seed: int) -> tuple[set, dict]:
         run = Run(scene_path, FaultConfig(drop_rate=0.05, seed=seed)).stream_to_end()

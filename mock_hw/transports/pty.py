@@ -47,10 +47,13 @@ class PtyTransport(Transport):
 
     def reopen(self, on_new_url: Callable[[str], None]) -> None:
         """Closing a pty master is the only way to make its reader see the link end; the next host
-        gets a new pty."""
-        self.close()
+        gets a new pty, announced before the old one closes (so it has another number)."""
+        old_master, old_link = self._master, self._link
         self._open_pty()
         on_new_url(self.url)
+        if old_link is not None:
+            old_link.close()
+        os.close(old_master)
 
     def close(self) -> None:
         if self._master >= 0:
