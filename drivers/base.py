@@ -38,6 +38,9 @@ from rigcore.riginfo import RigInfo
 
 HEARTBEAT_PERIOD_S = 0.1
 """The rig's watchdog trips after 500 ms without a host frame; the host sends one every 100 ms."""
+RETRIES = 3
+"""Resends of an unanswered command: on a link losing a fifth of the long INFO replies (1e-3
+bit errors per byte) one start in 600 still fails, against one in 25 with a single resend."""
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,7 @@ class Rig(ABC):
         name: str,
         *,
         reply_timeout_s: float = 1.0,
-        retries: int = 1,
+        retries: int = RETRIES,
         heartbeat_period_s: float | None = HEARTBEAT_PERIOD_S,
     ) -> None:
         self.name = name

@@ -8,7 +8,7 @@ from typing import Callable
 
 import can
 
-from drivers.base import Rig
+from drivers.base import RETRIES, Rig
 from drivers.protocol import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
 from drivers.protocol.can_map import RATE_MAX_RAD_S
 from drivers.serial_rig import one_line
@@ -42,7 +42,7 @@ class CanRig(Rig):
         *,
         bitrate: int = CAN_BITRATE,
         reply_timeout_s: float = 1.0,
-        retries: int = 1,
+        retries: int = RETRIES,
         heartbeat_period_s: float | None = 0.1,
         frame_listener: Callable[[can.Message], None] | None = None,
         **bus_kwargs,

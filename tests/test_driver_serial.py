@@ -120,12 +120,13 @@ def test_no_reply_retries_with_the_same_seq_then_link_error():
     assert hello_seqs[0] == hello_seqs[1]
 
 
-def test_a_retry_that_gets_its_reply_succeeds():
-    script = [(Hello(), []), (Hello(), [info_reply(RIG)]), *CLOSE]
+def test_by_default_three_lost_replies_are_retried():
+    """A noisy link can lose the long INFO reply several times in a row (docs/protocol.md)."""
+    script = [(Hello(), []), (Hello(), []), (Hello(), []), (Hello(), [info_reply(RIG)]), *CLOSE]
     with PtyPeer(script) as peer:
-        with serial_rig(peer, reply_timeout_s=0.2, retries=2) as rig:
+        with serial_rig(peer, reply_timeout_s=0.2) as rig:
             assert rig.identify() == RIG
-            assert rig.stats.retries == 1
+            assert rig.stats.retries == 3
         peer.check()
 
 
