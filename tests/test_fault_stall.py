@@ -3,7 +3,9 @@ stop; the emulator (in real time, serving a pty from this process so that its ev
 be watched) trips its watchdog 0.5 s after the last host frame and stops the discs; the host
 is resumed (SIGCONT) once it has, after 0.6 s at least. The session records the watchdog stop and, with
 `--reconnect-s`, identifies the rig again (clearing the fault), spins the discs up again and
-records the rest of its duration in a new segment."""
+records the rest of its duration in a new segment. Over the serial protocol on a pty, and over
+the CAN mapping through the emulated slcan adapter (a pty too; at a lower output rate, as
+python-can's slcan client reads a byte per call)."""
 from __future__ import annotations
 
 import os
@@ -22,7 +24,11 @@ from mock_hw.model import load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
 
 pytestmark = pytest.mark.timeout(180)
-ODR_HZ = 4000.0
+LINKS = {
+    # link: (transport, output data rate in rows/s, what the outcome calls the link)
+    "serial": ("pty", 4000.0, "serial (pty, real time)"),
+    "can": ("slcan-pty", 500.0, "CAN (slcan on a pty, real time)"),
+}
 HEARTBEAT_S = 0.1
 MIN_STALL_S = 0.6
 """The host is stopped until the watchdog has tripped, and for at least this long."""
@@ -43,15 +49,19 @@ def watchdog_trip(emulator, since: float) -> dict:
     raise AssertionError("the emulator's watchdog did not trip")
 
 
-def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path):
-    scene = fault_scene(tmp_path / "scene.toml", ODR_HZ)
-    emu = EmulatorThread(make_emulator(load_scene(scene), "pty", None, EmulatorConfig(realtime=True), unbounded=True))
+@pytest.mark.parametrize("link", LINKS)
+def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path, link):
+    transport, odr_hz, link_name = LINKS[link]
+    scene = fault_scene(tmp_path / "scene.toml", odr_hz)
+    emu = EmulatorThread(make_emulator(load_scene(scene), transport, None, EmulatorConfig(realtime=True),
+                                       unbounded=True))
     out = tmp_path / "run.h5"
     with emu:
-        acq = AcquireProcess(["--port", emu.url, "--speed", str(RATE_RAD_S), "-o", str(out), "--duration", "2.5",
+        rig = ["--port", emu.url] if link == "serial" else ["--can", f"slcan:{emu.url}?sleep_after_open=0"]
+        acq = AcquireProcess([*rig, "--speed", str(RATE_RAD_S), "-o", str(out), "--duration", "2.5",
                               "--reconnect-s", "10"])
         try:
-            acq.wait_for(lambda phase, n: phase == "recording" and n >= ODR_HZ)
+            acq.wait_for(lambda phase, n: phase == "recording" and n >= odr_hz)
             t_stop = time.time()
             os.kill(acq.proc.pid, signal.SIGSTOP)
             try:
@@ -89,10 +99,10 @@ def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path):
         host = log.column("batches/host_time")
         first_row = log.column("batches/first_row")
         resumed_s = float(host[np.searchsorted(first_row, first_after)]) - trip["t_wall_s"]
-        check_first_segment(log, scene)
+        check_first_segment(log, scene, can=link == "can")
         n = log.n_samples
     report(Outcome(
-        fault="host stall (SIGSTOP of rig acquire)", link="serial (pty, real time)", order=50,
+        fault="host stall (SIGSTOP of rig acquire)", link=link_name, order=50 if link == "serial" else 51,
         injected=f"rig acquire stopped (SIGSTOP) for {t_cont - t_stop:.2f} s, then resumed (SIGCONT)",
         detected=f"rig watchdog tripped {latency_s * 1e3:.0f} ms after the stall began (discs commanded to 0); "
                  "session: watchdog event, reconnect, segment 1",
@@ -103,10 +113,10 @@ def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path):
                "note": "real time: rows due while the link was full (overrun) or the stream off were never sent"}))
 
 
-def check_first_segment(log: LogReader, scene) -> None:
+def check_first_segment(log: LogReader, scene, can: bool) -> None:
     """The rows before the stall are the Simulator's (to one count: a real-time session
     commands the scene's own rate at some model time, which perturbs the model by ~1e-12)."""
     seg = log.segments()
     seq = log.column("samples/seq", 0, log.n_samples)[seg == 0]
     assert np.all(np.diff(seq) == 1)
-    assert check_rows(log, scene, counts=1.0, segments={0}) == len(seq)
+    assert check_rows(log, scene, can=can, counts=1.0, segments={0}) == len(seq)
