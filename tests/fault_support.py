@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from daq.cli import main
 from daq.layout import LogReader
@@ -43,6 +44,24 @@ def fault_scene(path: Path, odr_hz: float) -> Path:
     """A moving, noisy scene whose discs are at speed from the first row."""
     table = scene_table(odr_hz=odr_hz, duration_s=600.0, start_from_rest=False)
     return write_scene(path, table)
+
+
+SERIAL_ODR_HZ = 4000.0
+"""Output data rate of the serial fault scenes."""
+CAN_ODR_HZ = 1000.0
+"""Output data rate of the CAN fault scenes: the highest rate the bus carries (docs/protocol.md, bus load)."""
+
+
+@pytest.fixture(scope="module")
+def serial_scene(tmp_path_factory) -> Path:
+    """The serial fault scene, once per test module that imports this fixture."""
+    return fault_scene(tmp_path_factory.mktemp("faults") / "serial.toml", SERIAL_ODR_HZ)
+
+
+@pytest.fixture(scope="module")
+def can_scene(tmp_path_factory) -> Path:
+    """The CAN fault scene, once per test module that imports this fixture."""
+    return fault_scene(tmp_path_factory.mktemp("faults") / "can.toml", CAN_ODR_HZ)
 
 
 @dataclass

@@ -16,25 +16,12 @@ import numpy as np
 import pytest
 
 from daq.layout import LogReader
-from fault_support import (Outcome, can_session, check_rows, decoder_counts, duplicate_rows, events, fault_scene,
-                           gap_rows, max_gap_s, report, serial_session)
+from fault_support import (SERIAL_ODR_HZ, Outcome, can_scene, can_session, check_rows,  # noqa: F401 (fixtures)
+                           decoder_counts, duplicate_rows, events, gap_rows, max_gap_s, report, serial_scene,
+                           serial_session)
 from mock_hw.faults import FaultConfig
 
 pytestmark = pytest.mark.timeout(180)
-
-SERIAL_ODR_HZ = 4000.0
-CAN_ODR_HZ = 1000.0
-"""The highest rate the CAN bus carries (docs/protocol.md, bus load)."""
-
-
-@pytest.fixture(scope="module")
-def serial_scene(tmp_path_factory):
-    return fault_scene(tmp_path_factory.mktemp("frames") / "serial.toml", SERIAL_ODR_HZ)
-
-
-@pytest.fixture(scope="module")
-def can_scene(tmp_path_factory):
-    return fault_scene(tmp_path_factory.mktemp("frames") / "can.toml", CAN_ODR_HZ)
 
 
 def stored(log: LogReader) -> np.ndarray:

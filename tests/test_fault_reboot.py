@@ -13,25 +13,14 @@ import pytest
 
 from daq.layout import LogReader
 from daq.session.book import StreamBook
-from fault_support import Outcome, boot_of, can_session, check_rows, events, fault_scene, report, serial_session
+from fault_support import (Outcome, boot_of, can_scene, can_session,  # noqa: F401 (fixtures)
+                           check_rows, events, report, serial_scene, serial_session)
 from mock_hw.faults import FaultConfig
 from rigcore.batch import SampleBatch
 
 pytestmark = pytest.mark.timeout(180)
 
-SERIAL_ODR_HZ = 4000.0
-CAN_ODR_HZ = 1000.0
 REBOOT_AT_S = 1.5
-
-
-@pytest.fixture(scope="module")
-def serial_scene(tmp_path_factory):
-    return fault_scene(tmp_path_factory.mktemp("reboot") / "serial.toml", SERIAL_ODR_HZ)
-
-
-@pytest.fixture(scope="module")
-def can_scene(tmp_path_factory):
-    return fault_scene(tmp_path_factory.mktemp("reboot") / "can.toml", CAN_ODR_HZ)
 
 
 def check_two_segments(log: LogReader, scene, boot: tuple[int, float]) -> tuple[np.ndarray, np.ndarray]:
