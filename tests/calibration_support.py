@@ -66,8 +66,10 @@ SIGMA = {"radius_m": "radius_sigma_m", "scale_error": "scale_error_sigma", "bias
 
 
 def check_against_truth(discs, sc) -> None:
-    """Every fitted value within the target accuracy and within 3 of its sigmas of the truth, and
-    every sigma small enough that 3 sigma is inside the target."""
+    """Every fitted value within the target accuracy and within 4 of its sigmas of the truth, and
+    every sigma small enough that 3 sigma is inside the target. (4 sigma: the 12 checks of a
+    calibration would exceed 3 sigma in about 3 % of runs even when the sigmas are right, and a run
+    over a link is not repeatable row for row.)"""
     for d, truth in enumerate(true_values(sc)):
         got = discs[d]
         for key, (kind, tol) in TOLERANCE.items():
@@ -75,5 +77,5 @@ def check_against_truth(discs, sc) -> None:
             sigma = getattr(got, SIGMA[key])
             scale = truth[key] if kind == "rel" else 1.0
             assert abs(err) < tol * scale, (d, key, err)
-            assert abs(err) < 3.0 * sigma, (d, key, err, sigma)
+            assert abs(err) < 4.0 * sigma, (d, key, err, sigma)
             assert 0 < sigma < tol * scale / 3.0, (d, key, sigma)
