@@ -15,6 +15,8 @@ SUBCOMMANDS = {
     "calibrate": "daq.commands.calibrate",
     "acquire": "daq.commands.acquire",
     "plot": "daq.commands.plot",
+    "view": "daq.commands.view",
+    "export": "daq.commands.export",
     "mock": "mock_hw.cli",
     "bench": "daq.commands.bench",
 }
