@@ -79,6 +79,12 @@ def software_version() -> str:
         return "unknown"
 
 
+def writing_path(path: Path) -> Path:
+    """Where a LogWriter of this process writes `path` until it closes: the path itself, or a
+    temporary name beside an existing file it is to replace (a live reader follows this one)."""
+    return path.with_name(f".{path.name}.partial-{os.getpid()}") if path.exists() else path
+
+
 def _json_attr(value: Any) -> str:
     return json.dumps(value, sort_keys=True, allow_nan=True)
 
@@ -212,9 +218,7 @@ class LogWriter(_ClosesOnExit):
             raise UserError(f"{self.path}: file exists (use --overwrite to replace it)")
         if self.path.is_dir():
             raise UserError(f"{self.path}: is a directory")
-        self._write_path = (
-            self.path.with_name(f".{self.path.name}.partial-{os.getpid()}") if self.path.exists() else self.path
-        )
+        self._write_path = writing_path(self.path)
         try:
             self._file = h5py.File(self._write_path, "x", libver="latest")
         except (OSError, FileExistsError) as exc:

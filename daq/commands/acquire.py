@@ -8,6 +8,7 @@ import threading
 from daq.session import Outcome, Session, StopRequest, load_settings
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionError, add_session_arguments
+from daq.view.process import LivePage
 
 HELP = "record from a rig (serial or CAN) into an HDF5 log, with live status and estimates"
 
@@ -17,6 +18,13 @@ PLOT_POLL_S = 0.05
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_session_arguments(p)
+    view = p.add_argument_group("live page (rig view)")  # page settings, not session settings: kept out of the log
+    view.add_argument("--view", dest="_view", action="store_true",
+                      help="serve the session's live page in the browser (its URL is the first stdout line)")
+    view.add_argument("--view-port", dest="_view_port", type=int, default=5006, metavar="N",
+                      help="with --view: TCP port (default 5006; 0: any free one)")
+    view.add_argument("--view-host", dest="_view_host", default="127.0.0.1", metavar="ADDR",
+                      help="with --view: address to listen on (default 127.0.0.1)")
 
 
 def _check_methods(methods: tuple[str, ...], params: dict) -> None:
@@ -43,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     _check_methods(settings.methods, settings.estimator_params)
     display = StatusDisplay(settings.duration_s, StatusDisplay.mode_for(sys.stderr, settings.progress,
                                                                         settings.quiet))
-    with StopRequest() as stop:
+    with LivePage.started(args, settings) as _page, StopRequest() as stop:
         if settings.plot:
             from daq import plotting
 

@@ -10,6 +10,8 @@ import time
 from datetime import datetime
 
 import numpy as np
+from bokeh.core.validation import silence
+from bokeh.core.validation.warnings import MISSING_RENDERERS
 from bokeh.document import Document
 from bokeh.layouts import column
 from bokeh.models import (ColumnDataSource, DataTable, Div, HoverTool, Legend, LegendItem, NumberFormatter,
@@ -30,6 +32,7 @@ EVENT_COLOURS = {"gap": "#ff7f0e", "reboot": "#9467bd", "link_lost": "#000000", 
                  "at_speed": "#bcbd22", "decoder_error": "#e377c2", "fault": "#8c564b", "watchdog": "#8c564b",
                  "error": "#8c564b", "speed_command": "#17becf", "stop": "#444444"}
 TOOLS = "xpan,xwheel_zoom,box_zoom,reset,save"
+silence(MISSING_RENDERERS)  # the body-rate figure waits, empty and hidden, for a method that knows the rate
 
 
 def _figure(title: str, y_label: str, x_range=None, height: int = 230):
@@ -131,7 +134,10 @@ class LivePage:
         self.body_legend = _legend(self.f_body, items)
         self._body_methods: set[str] = set()
         self.f_body.visible = truth_w is not None
-        figures.append(self.f_body)
+        self.body_note = Div(text="<p><b>body rate</b>: not known yet (no live estimate of it in the log; the rate "
+                                  "from the DC level needs a calibration or spin reversals)</p>",
+                             visible=not self.f_body.visible, sizing_mode="stretch_width")
+        figures += [self.body_note, self.f_body]
         f_link = _figure("link: rows received per second of host time; events", "rows/s", x, height=200)
         bars = f_link.step("t", "rows_per_s", source=self.arrival, mode="after", line_color="#444444", line_width=1.5)
         dots = f_link.scatter("t", 0, source=self.events, color="colour", size=7, marker="diamond")
@@ -179,6 +185,7 @@ class LivePage:
             items.append(LegendItem(label=f"{method} {a.upper()}", renderers=[r]))
         self.body_legend.items = [*self.body_legend.items, *items]
         self.f_body.visible = True
+        self.body_note.visible = False
 
     # -- updating ----------------------------------------------------------------------------
     def update(self) -> None:

@@ -1,0 +1,66 @@
+"""`rig acquire --view`: the session's live page, served by a `rig view --follow` process of its
+own, so that serving browsers never takes time from the recording (nor can a viewer's failure
+end it). The page follows the file the session writes; it stops when the session ends."""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from daq.layout import writing_path
+from rigcore.errors import UserError
+
+STOP_TIMEOUT_S = 10.0
+
+
+class LivePage:
+    """A `rig view --follow` subprocess on `path`; `url` is where it serves."""
+
+    def __init__(self, path: Path, host: str, port: int) -> None:
+        self._err = tempfile.TemporaryFile(mode="w+")
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2]),
+                                                             os.environ.get("PYTHONPATH", "")])}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "daq.cli", "view", str(path), "--follow", "--port", str(port), "--host", host],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
+        self.url = self.proc.stdout.readline().strip()
+        if not self.url:
+            self.proc.wait()
+            self._err.seek(0)
+            lines = self._err.read().strip().splitlines()
+            self._err.close()
+            raise UserError(f"--view: the live page did not start ({lines[-1] if lines else 'no message'})")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.proc.stdout.close()
+        self._err.close()
+
+    @classmethod
+    @contextmanager
+    def started(cls, args: argparse.Namespace, settings) -> Iterator["LivePage | None"]:
+        """With `--view`: the page of the session's output, its URL the first stdout line."""
+        if not getattr(args, "_view", False):
+            yield None
+            return
+        if not 0 <= args._view_port <= 65535:
+            raise UserError(f"--view-port {args._view_port}: not a TCP port (0 to 65535)")
+        page = cls(writing_path(settings.output) if settings.overwrite else settings.output, args._view_host,
+                   args._view_port)
+        print(page.url, flush=True)
+        print(f"rig acquire: live page at {page.url}", file=sys.stderr, flush=True)
+        try:
+            yield page
+        finally:
+            page.stop()
