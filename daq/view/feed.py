@@ -21,6 +21,8 @@ from .envelope import Envelope, first_bin_rows
 
 READ_ROWS = 262144
 """Rows read per slice: memory stays bounded however far behind the feed is."""
+POLL_INTERVAL_S = 0.5
+"""Pages share the feed: it reads the log at most this often, however many pages ask."""
 COMPLETE_CHECK_S = 2.0
 """Following: after this long without new rows, look whether the writer closed the log."""
 COUNTER_RE = re.compile(r"(\w+) \+(\d+)")
@@ -60,7 +62,7 @@ class LinkHealth:
 class LogFeed:
     """Reads `path` (again at each `poll` when following) into display series."""
 
-    def __init__(self, path: Path, *, follow: bool, max_bins: int = 3000) -> None:
+    def __init__(self, path: Path, *, follow: bool, max_bins: int = 1500) -> None:
         self.path = Path(path)
         self.follow = follow
         self.max_bins = max_bins
@@ -90,8 +92,17 @@ class LogFeed:
         self.finished = False
         """The log is complete and wholly read: nothing more will come."""
         self._last_check_s = -math.inf
+        self._last_poll_s = -math.inf
 
     # -- reading ---------------------------------------------------------------------------
+    def poll_if_due(self) -> bool:
+        """`poll`, unless another page polled less than POLL_INTERVAL_S ago."""
+        now = time.monotonic()
+        if now - self._last_poll_s < POLL_INTERVAL_S:
+            return False
+        self._last_poll_s = now
+        return self.poll()
+
     def poll(self) -> bool:
         """Read what the writer added since the last poll; True if anything changed."""
         if self.finished:

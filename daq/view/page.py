@@ -23,8 +23,9 @@ from rigcore.constants import AXES
 from .envelope import Envelope
 from .feed import LogFeed
 
-SYNC_MS = 250
-"""Each page takes the feed's news this often."""
+SYNC_MS = 1000
+"""A following page reads the feed's news (polling the log first) once a second: a browser
+redraws every figure whose data moved, so more often costs it without showing more."""
 COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
 """Disc (or body axis) X, Y, Z: the colours of `rig plot`."""
 METHOD_DASH = ("solid", "dashed", "dotdash", "dotted")
@@ -189,9 +190,12 @@ class LivePage:
 
     # -- updating ----------------------------------------------------------------------------
     def update(self) -> None:
-        """Take what the feed has that this page has not (called on the page's own loop)."""
+        """Take what the feed has that this page has not (called on the page's own loop). Only
+        what changed is sent: the browser redraws a figure for every change of its data."""
         feed = self.feed
-        self.status.text = self._status_html()
+        if feed.follow:
+            feed.poll_if_due()
+        self._set(self.status, "text", self._status_html())
         if feed.accel is None:
             return
         if not self._built or list(feed.methods) != self._methods:
@@ -206,20 +210,32 @@ class LivePage:
             s.sync()
         span_width = (feed.t_last - feed.t_first) / 1500 if feed.n_samples > 1 else 0.0
         for m, cds in self._spans.items():
-            cds.data = feed.invalid_spans(m, span_width)
+            self._set(cds, "data", feed.invalid_spans(m, span_width))
         for j, (m, mfeed) in enumerate(feed.methods.items()):
             if mfeed.rate_known and m not in self._body_methods:
                 self._body_methods.add(m)
                 self._add_body_rate(m, METHOD_DASH[j % len(METHOD_DASH)])
-        ev = feed.events
-        self.events.data = {"t": [e["t_s"] for e in ev],
-                            "host": [datetime.fromtimestamp(e["host_time_s"]).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
-                                     for e in ev],
-                            "kind": [e["kind"] for e in ev], "detail": [e["detail"] for e in ev],
-                            "colour": [EVENT_COLOURS.get(e["kind"], "#aaaaaa") for e in ev]}
-        self.arrival.data = feed.arrival_rate()
-        self.f_link.visible = len(self.arrival.data["t"]) > 0
-        self.health.text = self._health_html()
+        if len(feed.events) != len(self.events.data["t"]):
+            ev = feed.events
+            self.events.data = {
+                "t": [e["t_s"] for e in ev],
+                "host": [datetime.fromtimestamp(e["host_time_s"]).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] for e in ev],
+                "kind": [e["kind"] for e in ev], "detail": [e["detail"] for e in ev],
+                "colour": [EVENT_COLOURS.get(e["kind"], "#aaaaaa") for e in ev]}
+        arrival = feed.arrival_rate()
+        if len(arrival["t"]) != len(self.arrival.data["t"]) or not np.array_equal(
+                arrival["rows_per_s"][-1:], np.asarray(self.arrival.data["rows_per_s"])[-1:]):
+            self.arrival.data = arrival
+        self.f_link.visible = len(arrival["t"]) > 0
+        self._set(self.health, "text", self._health_html())
+
+    def _set(self, model, attr: str, value) -> None:
+        """Assign only a new value (an equal one would still travel and redraw)."""
+        old = getattr(model, attr)
+        same = (old == value) if isinstance(value, str) else (
+            set(old) == set(value) and all(np.array_equal(np.asarray(old[k]), np.asarray(value[k])) for k in value))
+        if not same:
+            setattr(model, attr, value)
 
     def _status_html(self) -> str:
         feed = self.feed
@@ -229,7 +245,7 @@ class LivePage:
         if feed.finished:
             state = "complete" if feed.complete else "incomplete (its writer did not close it)"
         else:
-            state = f"following: last new rows {time.monotonic() - feed.last_change_s:.1f} s ago"
+            state = f"following: last new rows {time.monotonic() - feed.last_change_s:.0f} s ago"
         span = feed.t_last - feed.t_first if feed.n_samples else 0.0
         parts = [feed.source, feed.rig, state, f"<span class='samples'>{feed.n_samples} samples</span>",
                  f"{span:.2f} s of device time" if math.isfinite(span) else ""]

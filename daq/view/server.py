@@ -1,8 +1,9 @@
 """The live page's web server: a Bokeh server (tornado) with one document per browser, all fed by
-one `LogFeed` that polls the log twice a second when following. Binds 127.0.0.1 unless told
-otherwise; a browser that comes and goes changes nothing but its own document."""
+one `LogFeed` (which the pages poll when following: no browser, no reading). Binds 127.0.0.1
+unless told otherwise; a browser that comes and goes changes nothing but its own document."""
 from __future__ import annotations
 
+import logging
 from typing import Callable
 
 from bokeh.application import Application
@@ -11,15 +12,15 @@ from bokeh.server.server import BaseServer
 from bokeh.server.tornado import BokehTornado
 from bokeh.server.util import bind_sockets
 from tornado.httpserver import HTTPServer
-from tornado.ioloop import IOLoop, PeriodicCallback
+from tornado.ioloop import IOLoop
 
 from .feed import LogFeed
 from .page import make_document
 
-POLL_MS = 400
-"""A following feed reads the log this often: with each page's SYNC_MS, news reaches the
-browsers within a second of the writer's flush."""
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+logging.getLogger("bokeh.server.views.ws").setLevel(logging.ERROR)
+"""A closed browser's session lives on a few seconds (Bokeh's unused-session check): its
+updates find no connection, which is expected, not worth a warning each."""
 
 
 class ViewServer:
@@ -39,18 +40,10 @@ class ViewServer:
         self.http.add_sockets(sockets)
         self.loop = IOLoop.current()
         self.server = BaseServer(self.loop, self.tornado, self.http)
-        self._poller = PeriodicCallback(self._poll, POLL_MS) if feed.follow else None
-
-    def _poll(self) -> None:
-        self.feed.poll()
-        if self.feed.finished and self._poller is not None:
-            self._poller.stop()
 
     def run(self, on_start: Callable[[], None] | None = None) -> None:
         """Serve until stopped (`stop`, or KeyboardInterrupt)."""
         self.server.start()
-        if self._poller is not None:
-            self._poller.start()
         if on_start is not None:
             self.loop.add_callback(on_start)
         try:

@@ -1,0 +1,205 @@
+"""`rig view` in a real browser (Debian Chromium under Playwright): the page renders a log for two
+browsers at once; it follows `rig acquire --view` while the log grows; closing the browser leaves
+the recording untouched. Also the display decimation and the page's data without a browser."""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import urllib.request
+
+import numpy as np
+import psutil
+import pytest
+
+from acquire_support import AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
+from browser_support import chromium_browser, colours, drawn_fraction, image
+from daq.cli import main
+from daq.layout import LogReader
+from daq.view.envelope import Envelope
+from daq.view.feed import LogFeed
+from mock_support import REPO, scene_table, write_scene
+
+PAGE_TIMEOUT_MS = 180_000
+"""Guard against a hang only: every wait below ends on an event (text on the page, a status line)."""
+SAMPLES_RE = re.compile(r"(\d+) samples")
+
+
+class ViewProcess:
+    """`rig view` as a subprocess; `url` is its first stdout line."""
+
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "view", *args], cwd=REPO,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.url = self.proc.stdout.readline().strip()
+        if not self.url:
+            raise AssertionError(f"rig view printed no URL: {self.proc.communicate()[1]}")
+
+    def stop(self) -> int:
+        self.proc.send_signal(signal.SIGTERM)
+        self.proc.communicate(timeout=30)
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def page_samples(page) -> int:
+    """The sample count the page's status line shows, once it shows one."""
+    status = page.get_by_text(SAMPLES_RE).first
+    status.wait_for(timeout=PAGE_TIMEOUT_MS)
+    return int(SAMPLES_RE.search(status.inner_text())[1])
+
+
+def wait_page_samples(page, more_than: int) -> int:
+    """Wait until the page shows more than `more_than` samples; returns what it shows."""
+    page.wait_for_function(
+        """n => { const find = (root) => { for (const el of root.querySelectorAll('*')) {
+                      const m = el.shadowRoot ? find(el.shadowRoot) : null; if (m) return m;
+                      const t = /(\\d+) samples/.exec(el.textContent || ''); if (t && !el.children.length) return +t[1]; }
+                    return null; };
+                  const k = find(document); return k !== null && k > n; }""",
+        arg=more_than, timeout=PAGE_TIMEOUT_MS, polling=200)
+    return page_samples(page)
+
+
+def canvas_shot(page) -> bytes:
+    """A screenshot of the first figure's canvas (the raw channels). Taken as a part of the page:
+    an element screenshot would wait for the canvas to stand still, which a live one never does."""
+    canvas = page.locator("canvas").first
+    canvas.wait_for(timeout=PAGE_TIMEOUT_MS)
+    return page.screenshot(clip=canvas.bounding_box(), timeout=PAGE_TIMEOUT_MS)
+
+
+@pytest.fixture(scope="module")
+def sim_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("view")
+    scene = write_scene(d / "scene.toml", scene_table(odr_hz=1000.0, duration_s=4.0))
+    log = d / "sim.h5"
+    assert main(["sim", str(scene), "-o", str(log), "--quiet"]) == 0
+    return log
+
+
+def test_page_renders_a_log_for_two_browsers_at_once(sim_log, tmp_path):
+    view = ViewProcess(str(sim_log), "--port", "0")
+    try:
+        assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", view.url)
+        with chromium_browser(tmp_path) as browser:
+            pages = [browser.new_page(), browser.new_page()]
+            for p in pages:
+                p.goto(view.url)
+            with LogReader(sim_log) as log:
+                n = log.n_samples
+            for p in pages:
+                assert page_samples(p) == n
+                canvas_shot(p)
+                assert p.locator("canvas").count() >= 3  # channels, disc rates, body rate (truth)
+            shot = image(pages[1].screenshot(full_page=True))
+            canvas = image(canvas_shot(pages[1]))
+        assert drawn_fraction(shot) > 0.03 and colours(shot) > 30
+        red = np.abs(canvas - np.array([0xD6, 0x27, 0x28]) / 255).max(axis=2) < 0.15  # disc X's colour
+        assert red.mean() > 0.002, "the raw-channel figure shows no disc X data"
+    finally:
+        rc = view.stop() if view.proc.poll() is None else view.proc.returncode
+    assert rc == 0
+
+
+def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouched(tmp_path):
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
+    out = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
+        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "--method", "demod",
+                              "-o", str(out), "--view", "--view-port", "0"])
+        try:
+            url = acq.proc.stdout.readline().strip()
+            assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", url), url
+            acq.wait_for(lambda phase, n: phase == "recording")
+            with chromium_browser(tmp_path) as browser:
+                watcher, page = browser.new_page(), browser.new_page()
+                watcher.goto(url)
+                page.goto(url)
+                first = page_samples(page)
+                before = canvas_shot(page)
+                m = acq.wait_for(lambda phase, n: n > first + 2000)  # two more seconds written
+                shown = wait_page_samples(page, int(m["samples"]) - 1)
+                after = canvas_shot(page)
+                assert page_samples(watcher) > first  # the other browser follows too
+                full = image(page.screenshot(full_page=True, timeout=PAGE_TIMEOUT_MS))
+            closed_at = int(acq.wait_for(lambda phase, n: True)["samples"])
+            acq.wait_for(lambda phase, n: n > closed_at + 2000)  # recording goes on after the browsers left
+            viewers = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
+            assert len(viewers) == 1 and viewers[0].is_running(), "the session's page process is gone"
+            with urllib.request.urlopen(url, timeout=60) as reply:  # and the page is still served
+                assert reply.status == 200
+            acq.proc.send_signal(signal.SIGINT)
+            rc, _, err = acq.finish(60)
+        finally:
+            acq.kill()
+        mock.stop()
+    assert rc == 130, err  # interrupted, as asked
+    a, b = image(before), image(after)
+    assert a.shape == b.shape and np.mean(np.abs(a - b).max(axis=2) > 0.1) > 0.005, "the figure did not change"
+    assert drawn_fraction(full) > 0.03 and colours(full) > 30 and shown > first
+    with LogReader(out) as log:
+        assert log.complete and log.n_samples > closed_at + 2000
+        assert "gap" not in kinds(log) and "error" not in kinds(log)
+        assert_rows_match_simulator(log, scene, (100.0, 100.0, 100.0), counts=1)
+    status = [line for line in acq.lines if line.startswith("rig acquire: recording")]
+    assert status and all(" gaps 0 (0 lost)" in s for s in status)
+    with pytest.raises(OSError):  # the session's page ended with it
+        urllib.request.urlopen(url, timeout=10)
+
+
+def test_view_mistakes_are_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "none.h5"), "--port", "0"]) == 2
+    assert main(["view", str(tmp_path / "none.h5"), "--port", "70000"]) == 2
+    (tmp_path / "bad.h5").write_bytes(b"not hdf5")
+    assert main(["view", str(tmp_path / "bad.h5"), "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "none.h5" in err[0] and "--port 70000" in err[1] and "bad.h5" in err[2]
+
+
+def test_envelope_keeps_every_bins_extremes_while_it_doubles():
+    rng = np.random.default_rng(5)
+    t = np.arange(20000) / 1000.0
+    v = rng.normal(size=(20000, 3))
+    v[12345, 1] = 50.0  # one spike: it must survive any binning
+    env = Envelope(3, max_bins=500, first_bin_rows=4)
+    for a in range(0, len(t), 997):
+        env.add(t[a:a + 997], v[a:a + 997])
+    env.add(t[:0], v[:0], final=True)
+    s = env.series()
+    assert len(s["t"]) <= 500 and env.version > 0 and env.k > 4
+    assert s["hi"][:, 1].max() == 50.0
+    np.testing.assert_array_equal(s["lo"].min(axis=0), v.min(axis=0))
+    edges = np.searchsorted(t, s["t"])  # bins are in time order and cover every row
+    assert np.all(np.diff(edges) > 0) and np.all(s["lo"] <= s["mean"]) and np.all(s["mean"] <= s["hi"])
+
+
+def test_feed_of_a_log_with_live_estimates(tmp_path):
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0, duration_s=3.0))
+    out = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "pty") as mock:
+        assert main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "1.5", "--method", "demod",
+                     "-o", str(out), "--quiet"]) == 0
+        mock.stop()
+    feed = LogFeed(out, follow=False)
+    feed.poll()
+    with LogReader(out) as log:
+        est = log.estimates("demod")
+        n = log.n_samples
+        accel = log.column("samples/accel", 0, n)
+    assert feed.finished and feed.n_samples == n and feed.health().gaps == 0
+    s = feed.accel.series()
+    np.testing.assert_array_equal(s["hi"].max(axis=0), accel.max(axis=0))
+    spans = feed.invalid_spans("demod", 0.0)
+    invalid = est["valid"] == 0
+    assert invalid.any() and spans["x0"][0] == est["t"][np.argmax(invalid)]  # the spin-up's invalid estimates
+    assert sum(spans["rows"]) == invalid.sum() and all(spans["reasons"])
+    assert "TOO_FEW_SAMPLES" in spans["reasons"][0] or "NOT_AT_SPEED" in spans["reasons"][0]
+    arrival = feed.arrival_rate()
+    assert arrival["rows_per_s"].sum() == n
+    feed.close()
