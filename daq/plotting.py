@@ -17,8 +17,10 @@ from rigcore.batch import SampleBatch
 from rigcore.constants import AXES
 from rigcore.errors import UserError
 
-MAX_POINTS = 4000
-"""Longer series are drawn as per-bin min/max envelopes (readings) or bin means (the rest)."""
+MAX_POINTS = 1000
+"""Longer series are drawn as per-bin min/max envelopes (readings) or bin means (the rest):
+about one bin per pixel column of a panel (11 in at 100 dpi). Narrower bins would each cover a
+fraction of the disc's period, and their edges would alias into moire."""
 COLOURS = ("tab:red", "tab:green", "tab:blue")
 MARKED_EVENTS = {"gap": "tab:orange", "reboot": "tab:purple", "link_lost": "black", "reconnect": "tab:gray",
                  "at_speed": "tab:olive"}
@@ -98,10 +100,19 @@ def _estimates(log: LogReader, estimates_path: Path | None) -> dict[str, dict[st
 def plot_log(log_path: Path, out_path: Path, *, estimates_path: Path | None = None,
              truth_path: Path | None = None, max_points: int = MAX_POINTS) -> list[str]:
     """Draw a log into `out_path` (format from its suffix); returns the panel titles drawn."""
+    fig, panels = draw_log(log_path, estimates_path=estimates_path, truth_path=truth_path, max_points=max_points)
+    fig.savefig(out_path, dpi=100)
+    return panels
+
+
+def draw_log(log_path: Path, *, estimates_path: Path | None = None, truth_path: Path | None = None,
+             max_points: int = MAX_POINTS):
+    """The figure of a log (matplotlib Figure, Agg) and its panel titles."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
     with LogReader(log_path) as log:
         n_samples = log.n_samples
@@ -120,42 +131,67 @@ def plot_log(log_path: Path, out_path: Path, *, estimates_path: Path | None = No
     t = series["t"]
     for i, a in enumerate(AXES):
         c = COLOURS[i]
-        if series["k"] > 1:
-            axes[0].fill_between(t, series["lo"][:, i], series["hi"][:, i], color=c, alpha=0.3, lw=0)
-        axes[0].plot(t, series["mean"][:, i], color=c, lw=0.8, label=f"disc {a}")
-        axes[1].plot(t, series["rate"][:, i], color=c, lw=1.0, label=f"disc {a}")
+        if series["k"] > 1:  # each bin's extent: a line through bin means would alias (moire)
+            axes[0].fill_between(t, series["lo"][:, i], series["hi"][:, i], color=c, alpha=0.25, lw=0)
+            axes[0].plot(t, series["lo"][:, i], color=c, lw=0.8)
+            axes[0].plot(t, series["hi"][:, i], color=c, lw=0.8, label=f"disc {a.upper()}")
+        else:
+            axes[0].plot(t, series["mean"][:, i], color=c, lw=0.8, label=f"disc {a.upper()}")
+        axes[1].plot(t, series["rate"][:, i], color=c, lw=1.0, label=f"disc {a.upper()}")
+    marked = {}
     for e in events:
-        axes[0].axvline(e["t_s"], color=MARKED_EVENTS[e["kind"]], lw=0.8, ls=":")
-    if len(panels) > 2:
-        _estimate_panels(axes[2:], estimates, truth, max_points, has_rate)
+        marked[e["kind"]] = axes[0].axvline(e["t_s"], color=MARKED_EVENTS[e["kind"]], lw=0.8, ls=":")
+    if series["k"] > 1:
+        axes[0].set_title(f"min and max of every {series['k']} samples", loc="right", fontsize=8)
+    sources = _estimate_panels(axes[2:], estimates, truth, max_points, has_rate) if len(panels) > 2 else {}
     for ax, title in zip(axes, panels):
         ax.set_title(title, loc="left", fontsize=10)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7, ncols=3)
+    _outside_legend(axes[0], list(axes[0].get_legend_handles_labels()[0])
+                    + [Line2D([], [], color=line.get_color(), lw=0.8, ls=":", label=kind) for kind, line in marked.items()])
+    _outside_legend(axes[1], axes[1].get_legend_handles_labels()[0])
+    for ax, drawn in zip(axes[2:], sources.values()):
+        _outside_legend(ax, [Line2D([], [], color=c, lw=1.5, label=a.upper()) for a, c in zip(AXES, COLOURS)]
+                        + [Line2D([], [], color="0.3", **style, label=name) for name, style in drawn.items()])
     axes[-1].set_xlabel("device time (s)")
     fig.suptitle(f"{Path(log_path).name}: {n_samples} samples", fontsize=11)
-    fig.savefig(out_path, dpi=100)
-    return panels
+    return fig, panels
 
 
-def _estimate_panels(axes, estimates: dict, truth, max_points: int, has_rate: bool) -> None:
+def _outside_legend(ax, handles: list) -> None:
+    """A legend beside the panel, never over its data."""
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, frameon=False,
+              borderaxespad=0.0, handlelength=2.5)
+
+
+def _estimate_panels(axes, estimates: dict, truth, max_points: int, has_rate: bool) -> dict[str, dict]:
+    """Estimates (and truth) on the force and rate panels: colour is the axis, line style the
+    source. Returns, per panel, the sources drawn on it and their styles (for a legend of only
+    what is drawn: a method that does not estimate the rate has no line on the rate panel)."""
     styles = ("-", "--", "-.", ":")
+    drawn: dict[str, dict] = {"force": {}, "rate": {}}
     if truth is not None:
         tt, ta, tw = truth
         k = _bins(len(tt), max_points)
+        style = {"lw": 4.0, "alpha": 0.25}
         for i, a in enumerate(AXES):  # truth: broad and pale under the estimates, in the axis colour
-            kw = {"color": COLOURS[i], "lw": 4.0, "alpha": 0.25, "label": f"truth {a}"}
-            axes[0].plot(_binned(tt, k, "mean"), _binned(ta[:, i], k, "mean"), **kw)
+            axes[0].plot(_binned(tt, k, "mean"), _binned(ta[:, i], k, "mean"), color=COLOURS[i], **style)
             if has_rate:
-                axes[1].plot(_binned(tt, k, "mean"), _binned(tw[:, i], k, "mean"), **kw)
+                axes[1].plot(_binned(tt, k, "mean"), _binned(tw[:, i], k, "mean"), color=COLOURS[i], **style)
+        drawn["force"]["truth"] = drawn["rate"]["truth"] = style
     for j, (name, e) in enumerate(estimates.items()):
         k = _bins(len(e["t"]), max_points)
         te = _binned(e["t"], k, "mean")
-        for i, a in enumerate(AXES):
-            kw = {"color": COLOURS[i], "ls": styles[j % len(styles)], "lw": 1.0}
-            axes[0].plot(te, _nan_binned_mean(e["accel"][:, i], k), label=f"{name} {a}", **kw)
-            if has_rate:
-                axes[1].plot(te, _nan_binned_mean(e["omega"][:, i], k), label=f"{name} {a}", **kw)
+        style = {"ls": styles[j % len(styles)], "lw": 1.0}
+        rate = has_rate and bool(np.isfinite(e["omega"]).any())
+        for i in range(3):
+            axes[0].plot(te, _nan_binned_mean(e["accel"][:, i], k), color=COLOURS[i], **style)
+            if rate:
+                axes[1].plot(te, _nan_binned_mean(e["omega"][:, i], k), color=COLOURS[i], **style)
+        drawn["force"][name] = style
+        if rate:
+            drawn["rate"][name] = style
+    return drawn if has_rate else {"force": drawn["force"]}
 
 
 class LivePlot:

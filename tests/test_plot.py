@@ -7,6 +7,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.image  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
@@ -42,6 +43,43 @@ def test_plot_of_a_simulated_log_with_estimates(sim_log, tmp_path, capsys):
     assert main(["plot", str(log), "-o", str(tmp_path / "x.nope")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "x.nope" in err[0]
+
+
+def test_legends_list_only_what_is_drawn_and_stay_off_the_data(sim_log, tmp_path):
+    """Colour is the axis and line style the source (7 entries for truth and three methods, not
+    12); the body-rate legend names no method that gives no rate; no legend covers a panel."""
+    _, log = sim_log
+    est = tmp_path / "est.h5"
+    assert main(["reprocess", str(log), "-o", str(est), "--method", "demod", "--method", "kalman",
+                 "--method", "quarter-turn", "--quiet"]) == 0
+    fig, panels = plotting.draw_log(log, estimates_path=est)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    axes = dict(zip(panels, fig.axes))
+    labels = {p: [t.get_text() for t in ax.get_legend().get_texts()] for p, ax in axes.items()}
+    assert labels["body specific force (m/s^2)"] == ["X", "Y", "Z", "truth", "demod", "kalman", "quarter-turn"]
+    assert labels["body rate (rad/s)"] == ["X", "Y", "Z", "truth"]  # none of the methods estimates the rate
+    rate_lines = [ln for ln in axes["body rate (rad/s)"].get_lines() if np.isfinite(ln.get_ydata()).any()]
+    assert len(rate_lines) == len(axes["body rate (rad/s)"].get_lines()) == 3  # truth only, nothing empty
+    for ax in fig.axes:
+        assert not ax.get_legend().get_window_extent(renderer).overlaps(ax.get_window_extent(renderer))
+
+
+def test_long_logs_draw_the_readings_as_min_max_envelopes(tmp_path):
+    """Bins at about one per pixel column hold the readings' extremes: the envelope's edges are
+    the readings' own minimum and maximum, and no line of bin means is drawn (it would alias)."""
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=4000.0, duration_s=5.0))
+    log = tmp_path / "long.h5"
+    assert main(["sim", str(scene), "-o", str(log), "--quiet"]) == 0
+    fig, _ = plotting.draw_log(log)
+    with LogReader(log) as r:
+        accel = r.column("samples/accel")
+    lines = fig.axes[0].get_lines()
+    assert len(lines) == 6 and len(lines[0].get_xdata()) <= plotting.MAX_POINTS  # lo and hi of each disc
+    for i in range(3):
+        assert np.min(lines[2 * i].get_ydata()) == accel[:, i].min()
+        assert np.max(lines[2 * i + 1].get_ydata()) == accel[:, i].max()
 
 
 def test_binning_gives_each_bins_min_max_and_mean():
