@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import EngFormatter, FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from .machine import machine_line  # noqa: E402
 from .pareto import pareto_front  # noqa: E402
@@ -45,8 +46,34 @@ def _panel(ax, recs: list[dict], key: str, xlabel: str, larger_better: bool) -> 
             ax.annotate(recs[i]["label"], (x[i], y[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _readable_log_ticks(ax.xaxis, EngFormatter(unit="s", sep=" ") if key == "latency_s" else EngFormatter(sep=""))
+    _readable_log_ticks(ax.yaxis, FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set_xlabel(xlabel)
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
+
+
+def _readable_log_ticks(axis, formatter) -> None:
+    """Labels at powers of ten, and on a shorter axis at 3 (or 2 and 5) times them too, none on
+    the minor ticks: matplotlib's own labels of a short log axis collide."""
+    lo, hi = axis.get_view_interval()
+    decades = math.log10(hi / lo)
+    subs = (1.0,) if decades > 2.5 else (1.0, 3.0) if decades > 1.2 else (1.0, 2.0, 5.0)
+    axis.set_major_locator(LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(formatter)
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _drop_overlapping_labels(fig) -> None:
+    """Hide a Pareto label where it would print over one already placed (the point keeps its marker)."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        placed = []
+        for text in ax.texts:
+            box = text.get_window_extent(renderer)
+            if any(box.overlaps(other) for other in placed):
+                text.set_visible(False)
+            else:
+                placed.append(box)
 
 
 def write_charts(records: list[dict], out_dir: Path) -> list[Path]:
@@ -62,10 +89,14 @@ def write_charts(records: list[dict], out_dir: Path) -> list[Path]:
             sampling = recs[0]["sampling"] if recs else ""
             ax.set_title(f"{scene} ({sampling}, {recs[0]['duration_s']:g} s)" if recs else scene, fontsize=10)
         axes[0][0].set_ylabel("RMS error against truth (m/s^2)")
-        axes[0][0].legend(fontsize=7, loc="best")
+        handles, labels = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.945), ncols=len(labels), fontsize=8,
+                   frameon=False)  # above the panels, over no data
         fig.suptitle("Estimator accuracy against " + ("throughput" if larger_better else "latency"), fontsize=12)
         fig.text(0.5, 0.005, f"machine: {machine}", ha="center", va="bottom", fontsize=7)
-        fig.tight_layout(rect=(0, 0.03, 1, 0.95))
+        fig.tight_layout(rect=(0, 0.03, 1, 0.9))
+        fig.canvas.draw()
+        _drop_overlapping_labels(fig)
         path = out_dir / name
         fig.savefig(path, dpi=110)
         plt.close(fig)

@@ -53,10 +53,12 @@ def write_condition_chart(cond: Condition, points: list[Point], bounds: list[Bou
     ax_v.set_ylim(-0.03, 1.03)
     ax_v.set_ylabel("fraction of estimates valid")
     ax_v.set_title("validity", fontsize=9)
-    ax_v.legend(fontsize=7, loc="lower left")
+    handles, labels = ax_v.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.935), ncols=max(len(labels), 1),
+               fontsize=8, frameon=False)  # above the panels: validity falls to the lower left too
     fig.suptitle(f"Stability: {cond.title}", fontsize=11)
     fig.text(0.5, 0.005, f"machine: {machine}", ha="center", va="bottom", fontsize=6)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.95))
+    fig.tight_layout(rect=(0, 0.03, 1, 0.89))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
