@@ -24,16 +24,20 @@ INSTALL_LOCK = Path(tempfile.gettempdir()) / "rig-bench-chromium-install.lock"
 """Test workers install one at a time (apt holds a lock of its own and fails the second)."""
 
 
-def ensure_chromium() -> Path:
-    """/usr/bin/chromium, installed from Debian's packages if missing; skips the test (saying
-    why) only where apt-get cannot be used, fails it if the install itself fails."""
+class ChromiumUnavailable(Exception):
+    """Debian's Chromium is missing and apt-get cannot install it here (the reason says why)."""
+
+
+def install_chromium() -> Path:
+    """/usr/bin/chromium, installed from Debian's packages if missing. ChromiumUnavailable where
+    apt-get cannot be used; RuntimeError if the install itself fails."""
     if CHROMIUM.exists():
         return CHROMIUM
     apt = shutil.which("apt-get")
     if apt is None:
-        pytest.skip("no /usr/bin/chromium and no apt-get to install Debian's chromium package")
+        raise ChromiumUnavailable("no /usr/bin/chromium and no apt-get to install Debian's chromium package")
     if os.geteuid() != 0:
-        pytest.skip("no /usr/bin/chromium, and apt-get needs root to install Debian's chromium package")
+        raise ChromiumUnavailable("no /usr/bin/chromium, and apt-get needs root to install Debian's chromium package")
     with open(INSTALL_LOCK, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not CHROMIUM.exists():
@@ -41,16 +45,26 @@ def ensure_chromium() -> Path:
             for cmd in ([apt, "update", "-q"], [apt, "install", "-y", "-q", "--no-install-recommends", "chromium"]):
                 done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=APT_TIMEOUT_S)
                 if done.returncode != 0:
-                    pytest.fail(f"{' '.join(cmd)} failed: {done.stderr.strip()[-500:]}")
+                    raise RuntimeError(f"{' '.join(cmd)} failed: {done.stderr.strip()[-500:]}")
     if not CHROMIUM.exists():
-        pytest.fail("apt-get installed chromium but /usr/bin/chromium is missing")
+        raise RuntimeError("apt-get installed chromium but /usr/bin/chromium is missing")
     return CHROMIUM
 
 
+def ensure_chromium() -> Path:
+    """`install_chromium` for a test: skipped (saying why) only where apt-get cannot be used."""
+    try:
+        return install_chromium()
+    except ChromiumUnavailable as exc:
+        pytest.skip(str(exc))
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+
+
 @contextmanager
-def chromium_browser(tmp_path: Path):
+def chromium_browser(tmp_path: Path, executable: Path | None = None):
     """A headless Debian Chromium under Playwright, with a new profile folder."""
-    executable = ensure_chromium()
+    executable = executable or ensure_chromium()
     from playwright.sync_api import sync_playwright
 
     profile = tmp_path / "chromium-profile"

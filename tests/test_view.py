@@ -7,13 +7,16 @@ import re
 import signal
 import subprocess
 import sys
+import threading
+import time
 import urllib.request
 
 import numpy as np
 import psutil
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-from acquire_support import AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
+from acquire_support import STATUS_RE, AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
 from browser_support import chromium_browser, colours, drawn_fraction, image
 from daq.cli import main
 from daq.layout import LogReader
@@ -47,6 +50,42 @@ class ViewProcess:
             self.proc.wait()
 
 
+class StatusLines:
+    """Reads `rig acquire --progress` status lines on a thread of its own, so that its stderr never
+    fills while the test drives the browser (a full pipe would stall the session's status line)."""
+
+    def __init__(self, acq: AcquireProcess) -> None:
+        self.acq = acq
+        self.samples = 0
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        for line in self.acq.proc.stderr:
+            m = STATUS_RE.match(line)
+            with self._cond:
+                self.acq.lines.append(line)
+                if m:
+                    self.samples = int(m["samples"])
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait_samples(self, more_than: int) -> int:
+        """Wait for a status line with more than `more_than` samples; returns its count."""
+        with self._cond:
+            ok = self._cond.wait_for(lambda: self.samples > more_than or not self._thread.is_alive(),
+                                     timeout=PAGE_TIMEOUT_MS / 1000)
+            assert ok and self.samples > more_than, f"rig acquire: {''.join(self.acq.lines[-5:])}"
+            return self.samples
+
+    def finish(self) -> tuple[int, str]:
+        """After the session was told to stop: its exit status and every stderr line."""
+        self._thread.join(60)
+        return self.acq.proc.wait(60), "".join(self.acq.lines)
+
+
 def page_samples(page) -> int:
     """The sample count the page's status line shows, once it shows one."""
     status = page.get_by_text(SAMPLES_RE).first
@@ -54,16 +93,24 @@ def page_samples(page) -> int:
     return int(SAMPLES_RE.search(status.inner_text())[1])
 
 
-def wait_page_samples(page, more_than: int) -> int:
-    """Wait until the page shows more than `more_than` samples; returns what it shows."""
-    page.wait_for_function(
-        """n => { const find = (root) => { for (const el of root.querySelectorAll('*')) {
-                      const m = el.shadowRoot ? find(el.shadowRoot) : null; if (m) return m;
-                      const t = /(\\d+) samples/.exec(el.textContent || ''); if (t && !el.children.length) return +t[1]; }
-                    return null; };
-                  const k = find(document); return k !== null && k > n; }""",
-        arg=more_than, timeout=PAGE_TIMEOUT_MS, polling=200)
-    return page_samples(page)
+def wait_page_samples(page, more_than: int, acq: AcquireProcess) -> int:
+    """Wait until the page shows more than `more_than` samples (while the session runs); returns
+    what it shows."""
+    deadline = time.monotonic() + PAGE_TIMEOUT_MS / 1000
+    while True:
+        try:
+            page.wait_for_function(
+                """n => { const find = (root) => { for (const el of root.querySelectorAll('*')) {
+                              const m = el.shadowRoot ? find(el.shadowRoot) : null; if (m !== null) return m;
+                              const t = /(\\d+) samples/.exec(el.textContent || '');
+                              if (t && !el.children.length) return +t[1]; }
+                            return null; };
+                          const k = find(document); return k !== null && k > n; }""",
+                arg=more_than, timeout=5000, polling=250)
+            return page_samples(page)
+        except PlaywrightTimeout:
+            assert acq.proc.poll() is None, f"rig acquire ended while the page was awaited: {acq.lines[-3:]}"
+            assert time.monotonic() < deadline, f"the page never showed more than {more_than} samples"
 
 
 def canvas_shot(page) -> bytes:
@@ -90,7 +137,7 @@ def test_page_renders_a_log_for_two_browsers_at_once(sim_log, tmp_path):
         with chromium_browser(tmp_path) as browser:
             pages = [browser.new_page(), browser.new_page()]
             for p in pages:
-                p.goto(view.url)
+                p.goto(view.url, timeout=PAGE_TIMEOUT_MS)
             with LogReader(sim_log) as log:
                 n = log.n_samples
             for p in pages:
@@ -117,25 +164,26 @@ def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouc
             url = acq.proc.stdout.readline().strip()
             assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", url), url
             acq.wait_for(lambda phase, n: phase == "recording")
+            status = StatusLines(acq)
             with chromium_browser(tmp_path) as browser:
                 watcher, page = browser.new_page(), browser.new_page()
-                watcher.goto(url)
-                page.goto(url)
+                watcher.goto(url, timeout=PAGE_TIMEOUT_MS)
+                page.goto(url, timeout=PAGE_TIMEOUT_MS)
                 first = page_samples(page)
                 before = canvas_shot(page)
-                m = acq.wait_for(lambda phase, n: n > first + 2000)  # two more seconds written
-                shown = wait_page_samples(page, int(m["samples"]) - 1)
+                written = status.wait_samples(first + 2000)  # two more seconds written
+                shown = wait_page_samples(page, written - 1, acq)
                 after = canvas_shot(page)
                 assert page_samples(watcher) > first  # the other browser follows too
                 full = image(page.screenshot(full_page=True, timeout=PAGE_TIMEOUT_MS))
-            closed_at = int(acq.wait_for(lambda phase, n: True)["samples"])
-            acq.wait_for(lambda phase, n: n > closed_at + 2000)  # recording goes on after the browsers left
+            closed_at = status.samples
+            status.wait_samples(closed_at + 2000)  # recording goes on after the browsers left
             viewers = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
             assert len(viewers) == 1 and viewers[0].is_running(), "the session's page process is gone"
             with urllib.request.urlopen(url, timeout=60) as reply:  # and the page is still served
                 assert reply.status == 200
             acq.proc.send_signal(signal.SIGINT)
-            rc, _, err = acq.finish(60)
+            rc, err = status.finish()
         finally:
             acq.kill()
         mock.stop()
@@ -151,6 +199,24 @@ def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouc
     assert status and all(" gaps 0 (0 lost)" in s for s in status)
     with pytest.raises(OSError):  # the session's page ended with it
         urllib.request.urlopen(url, timeout=10)
+
+
+def test_the_sessions_page_ends_with_the_session_however_it_ends(tmp_path):
+    """`rig acquire --view` killed outright (SIGKILL: no clean-up of its own runs) takes its page
+    process with it: a page never outlives its session."""
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
+    with rig_mock(scene, tmp_path, "pty") as mock:
+        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(tmp_path / "r.h5"),
+                              "--view", "--view-port", "0"])
+        try:
+            assert acq.proc.stdout.readline().startswith("http://127.0.0.1:")
+            acq.wait_for(lambda phase, n: phase == "recording")
+            (viewer,) = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
+            acq.proc.kill()
+            acq.proc.wait()
+            viewer.wait(timeout=60)  # psutil.TimeoutExpired if it lived on
+        finally:
+            acq.kill()
 
 
 def test_view_mistakes_are_one_line_and_exit_2(tmp_path, capsys):

@@ -74,6 +74,6 @@ class Envelope:
         return {"t": b["t"], "lo": b["lo"], "hi": b["hi"], "mean": mean}
 
 
-def first_bin_rows(rows_per_s: float, bins_per_s: float = 100.0) -> int:
+def first_bin_rows(rows_per_s: float, bins_per_s: float = 50.0) -> int:
     """Rows in a bin at the start: about `bins_per_s` bins a second (finer than any screen)."""
     return max(1, math.ceil(rows_per_s / bins_per_s)) if math.isfinite(rows_per_s) and rows_per_s > 0 else 1

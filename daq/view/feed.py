@@ -19,6 +19,9 @@ from rigcore.errors import LogFormatError
 
 from .envelope import Envelope, first_bin_rows
 
+MAX_BINS = 800
+"""Bins a series keeps (about one per 1.5 pixel columns of a wide figure): a browser's cost of
+each update grows with the points it redraws and re-indexes, in every figure."""
 READ_ROWS = 262144
 """Rows read per slice: memory stays bounded however far behind the feed is."""
 POLL_INTERVAL_S = 0.5
@@ -62,7 +65,7 @@ class LinkHealth:
 class LogFeed:
     """Reads `path` (again at each `poll` when following) into display series."""
 
-    def __init__(self, path: Path, *, follow: bool, max_bins: int = 1500) -> None:
+    def __init__(self, path: Path, *, follow: bool, max_bins: int = MAX_BINS) -> None:
         self.path = Path(path)
         self.follow = follow
         self.max_bins = max_bins

@@ -15,7 +15,7 @@ from bokeh.core.validation.warnings import MISSING_RENDERERS
 from bokeh.document import Document
 from bokeh.layouts import column
 from bokeh.models import (ColumnDataSource, DataTable, Div, HoverTool, Legend, LegendItem, NumberFormatter,
-                          TableColumn)
+                          Range1d, TableColumn)
 from bokeh.plotting import figure
 
 from rigcore.constants import AXES
@@ -36,10 +36,9 @@ TOOLS = "xpan,xwheel_zoom,box_zoom,reset,save"
 silence(MISSING_RENDERERS)  # the body-rate figure waits, empty and hidden, for a method that knows the rate
 
 
-def _figure(title: str, y_label: str, x_range=None, height: int = 230):
-    kw = {"x_range": x_range} if x_range is not None else {}
+def _figure(title: str, y_label: str, x_range, height: int = 230):
     f = figure(title=title, height=height, sizing_mode="stretch_width", tools=TOOLS, active_scroll="xwheel_zoom",
-               x_axis_label="device time (s)", y_axis_label=y_label, **kw)
+               x_axis_label="device time (s)", y_axis_label=y_label, x_range=x_range)
     f.toolbar.logo = None
     f.title.text_font_size = "11pt"
     return f
@@ -101,8 +100,11 @@ class LivePage:
         accel = EnvelopeSource(feed.accel)
         rate = EnvelopeSource(feed.disc_rate)
         self.sources += [accel, rate]
-        f_accel = _figure("accelerometers: bin min/max (band) and mean (line)", "m/s^2")
-        x = f_accel.x_range
+        # One time axis for every figure, set from here: a range the browser computed from the data
+        # would move with every stream and redraw every figure each time.
+        x = self.x_range = Range1d(0.0, 1.0)
+        self._x_set = (0.0, 1.0)
+        f_accel = _figure("accelerometers: bin min/max (band) and mean (line)", "m/s^2", x)
         items = []
         for i, a in enumerate(AXES):
             band = f_accel.varea("t", f"lo{i}", f"hi{i}", source=accel.cds, fill_color=COLOURS[i], fill_alpha=0.25)
@@ -208,6 +210,7 @@ class LivePage:
         self._seen_version = feed.version
         for s in self.sources:
             s.sync()
+        self._follow_time()
         span_width = (feed.t_last - feed.t_first) / 1500 if feed.n_samples > 1 else 0.0
         for m, cds in self._spans.items():
             self._set(cds, "data", feed.invalid_spans(m, span_width))
@@ -228,6 +231,20 @@ class LivePage:
             self.arrival.data = arrival
         self.f_link.visible = len(arrival["t"]) > 0
         self._set(self.health, "text", self._health_html())
+
+    def _follow_time(self) -> None:
+        """Show the whole session on the time axis, unless the reader zoomed or panned it (then
+        it stays where they put it; the reset tool brings the whole session back)."""
+        feed = self.feed
+        if not feed.n_samples:
+            return
+        starts = [feed.t_first] + [float(np.concatenate(m.t)[0]) for m in feed.methods.values() if m.t]
+        span = (min(starts), max(feed.t_last, feed.t_first + 1e-3))
+        pad = 0.01 * (span[1] - span[0])
+        new = (span[0] - pad, span[1] + pad)
+        if (self.x_range.start, self.x_range.end) == self._x_set and new != self._x_set:
+            self.x_range.update(start=new[0], end=new[1], reset_start=new[0], reset_end=new[1])
+            self._x_set = new
 
     def _set(self, model, attr: str, value) -> None:
         """Assign only a new value (an equal one would still travel and redraw)."""

@@ -4,7 +4,10 @@ end it). The page follows the file the session writes; it stops when the session
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -16,6 +19,17 @@ from daq.layout import writing_path
 from rigcore.errors import UserError
 
 STOP_TIMEOUT_S = 10.0
+PR_SET_PDEATHSIG = 1
+
+
+def _end_with_parent() -> None:
+    """In the child, before exec: Linux sends it SIGTERM when the session's process dies, however
+    it dies (a SIGKILL included), so a page never outlives its session."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass  # not Linux: the page ends with the session's normal exits only
 
 
 class LivePage:
@@ -27,7 +41,8 @@ class LivePage:
                                                              os.environ.get("PYTHONPATH", "")])}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "view", str(path), "--follow", "--port", str(port), "--host", host],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env,
+            preexec_fn=_end_with_parent)
         self.url = self.proc.stdout.readline().strip()
         if not self.url:
             self.proc.wait()
