@@ -24,6 +24,8 @@ from daq.view.envelope import Envelope
 from daq.view.feed import LogFeed
 from mock_support import REPO, scene_table, write_scene
 
+BROWSER_TEST_TIMEOUT_S = 1200
+"""pytest-timeout for a browser test: the first may install Chromium with apt-get."""
 PAGE_TIMEOUT_MS = 180_000
 """Guard against a hang only: every wait below ends on an event (text on the page, a status line)."""
 SAMPLES_RE = re.compile(r"(\d+) samples")
@@ -130,6 +132,7 @@ def sim_log(tmp_path_factory):
     return log
 
 
+@pytest.mark.timeout(BROWSER_TEST_TIMEOUT_S)
 def test_page_renders_a_log_for_two_browsers_at_once(sim_log, tmp_path):
     view = ViewProcess(str(sim_log), "--port", "0")
     try:
@@ -154,6 +157,7 @@ def test_page_renders_a_log_for_two_browsers_at_once(sim_log, tmp_path):
     assert rc == 0
 
 
+@pytest.mark.timeout(BROWSER_TEST_TIMEOUT_S)
 def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouched(tmp_path):
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
     out = tmp_path / "run.h5"
