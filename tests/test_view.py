@@ -19,7 +19,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from acquire_support import STATUS_RE, AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
 from browser_support import chromium_browser, colours, drawn_fraction, image
 from daq.cli import main
-from daq.layout import LogReader
+from daq.layout import LogReader, LogWriter
 from daq.view.envelope import Envelope
 from daq.view.feed import LogFeed
 from mock_support import REPO, scene_table, write_scene
@@ -242,11 +242,38 @@ def test_envelope_keeps_every_bins_extremes_while_it_doubles():
         env.add(t[a:a + 997], v[a:a + 997])
     env.add(t[:0], v[:0], final=True)
     s = env.series()
+    assert env.rows == len(t)
     assert len(s["t"]) <= 500 and env.version > 0 and env.k > 4
     assert s["hi"][:, 1].max() == 50.0
     np.testing.assert_array_equal(s["lo"].min(axis=0), v.min(axis=0))
     edges = np.searchsorted(t, s["t"])  # bins are in time order and cover every row
     assert np.all(np.diff(edges) > 0) and np.all(s["lo"] <= s["mean"]) and np.all(s["mean"] <= s["hi"])
+
+
+def test_feed_follows_a_log_from_before_it_exists_until_its_writer_closes_it(sim_log, tmp_path):
+    """Rows appear as the writer flushes them; a log that does not exist yet is waited for; once
+    the writer closed it the feed says so, bins its last rows and reads no more."""
+    with LogReader(sim_log) as src:
+        rig = src.rig_info
+        batches = list(src.iter_batches(1000))
+    path = tmp_path / "live.h5"
+    feed = LogFeed(path, follow=True, complete_check_s=0.0)
+    assert not feed.poll() and "waiting for" in feed.problem
+    with LogWriter(path, source="acquire", attrs={"rig": rig.to_dict()}) as w:
+        seen = []
+        for b in batches:
+            w.append(b)
+            w.flush()
+            assert feed.poll() and not feed.finished
+            seen.append(feed.n_samples)
+    assert seen == [1000 * (i + 1) for i in range(len(batches))]
+    assert feed.poll() and feed.finished and feed.complete  # the writer closed it
+    assert not feed.poll()
+    s = feed.accel.series()
+    acc = np.concatenate([b.accel_m_s2 for b in batches])
+    np.testing.assert_array_equal(s["lo"].min(axis=0), acc.min(axis=0))
+    assert feed.accel.rows == len(acc)  # the last, partly filled bin too
+    feed.close()
 
 
 def test_feed_of_a_log_with_live_estimates(tmp_path):

@@ -52,6 +52,11 @@ class Envelope:
     def __len__(self) -> int:
         return len(self._bins["t"])
 
+    @property
+    def rows(self) -> int:
+        """Rows in the bins (not those waiting for a bin to fill)."""
+        return int(self._bins["n"].sum())
+
     def add(self, t_s: np.ndarray, values: np.ndarray, final: bool = False) -> None:
         """New rows; only whole bins are made, unless `final` (the log is complete)."""
         t = np.concatenate([self._pending_t, t_s])

@@ -65,8 +65,10 @@ class LinkHealth:
 class LogFeed:
     """Reads `path` (again at each `poll` when following) into display series."""
 
-    def __init__(self, path: Path, *, follow: bool, max_bins: int = MAX_BINS) -> None:
+    def __init__(self, path: Path, *, follow: bool, max_bins: int = MAX_BINS,
+                 complete_check_s: float = COMPLETE_CHECK_S) -> None:
         self.path = Path(path)
+        self.complete_check_s = complete_check_s
         self.follow = follow
         self.max_bins = max_bins
         self.log: LogReader | None = None
@@ -229,10 +231,10 @@ class LogFeed:
         return True
 
     def _writer_closed(self) -> bool:
-        """After COMPLETE_CHECK_S without new rows: is the log now complete? (A SWMR reader keeps
+        """After `complete_check_s` without new rows: is the log now complete? (A SWMR reader keeps
         the attributes it first saw, so a fresh reader looks.)"""
         now = time.monotonic()
-        if now - self.last_change_s < COMPLETE_CHECK_S or now - self._last_check_s < COMPLETE_CHECK_S:
+        if now - self.last_change_s < self.complete_check_s or now - self._last_check_s < self.complete_check_s:
             return False
         self._last_check_s = now
         try:
