@@ -174,46 +174,47 @@ class LogFeed:
         self.n_samples = n
         return True
 
+    @staticmethod
+    def _new_rows(log: LogReader, group: str, columns: tuple[str, ...], start: int) -> dict[str, np.ndarray]:
+        """Rows from `start` on of a group's columns, whole rows only (a writer flushes them apart)."""
+        parts = {c: log.column(f"{group}/{c}", start) for c in columns}
+        n = min(len(v) for v in parts.values())
+        return {c: v[:n] for c, v in parts.items()}
+
     def _read_estimates(self, log: LogReader) -> bool:
         changed = False
         for m in log.estimate_methods():
             feed = self.methods.get(m)
             if feed is None:
                 feed = self.methods[m] = MethodFeed(Envelope(3, self.max_bins), Envelope(3, self.max_bins))
-            e = log.estimates(m)  # estimates are few (tens a second): read whole, keep the new rows
-            if len(e["t"]) <= feed.rows:
+            e = self._new_rows(log, f"estimates/{m}", ("t", "accel", "omega", "valid", "reason"), feed.rows)
+            if not len(e["t"]):
                 continue
-            new = slice(feed.rows, len(e["t"]))
-            feed.accel.add(e["t"][new], e["accel"][new])
-            feed.omega.add(e["t"][new], e["omega"][new])
-            feed.t.append(e["t"][new])
-            feed.valid.append(e["valid"][new].astype(bool))
-            feed.reason.append(e["reason"][new])
-            feed.rate_known |= bool(np.isfinite(e["omega"][new]).any())
-            feed.rows = len(e["t"])
+            feed.accel.add(e["t"], e["accel"])
+            feed.omega.add(e["t"], e["omega"])
+            feed.t.append(e["t"])
+            feed.valid.append(e["valid"].astype(bool))
+            feed.reason.append(e["reason"])
+            feed.rate_known |= bool(np.isfinite(e["omega"]).any())
+            feed.rows += len(e["t"])
             changed = True
         return changed
 
     def _read_batches(self, log: LogReader) -> bool:
         try:
-            n = min(len(log.column("batches/host_time")), len(log.column("batches/first_row")),
-                    len(log.column("batches/n_rows")))
+            b = self._new_rows(log, "batches", ("host_time", "first_row", "n_rows"), self._n_batches)
         except LogFormatError:
             return False
-        if n <= self._n_batches:
+        keep = np.flatnonzero(b["first_row"] < self.n_samples)  # later rows come with a later poll
+        if not len(keep):
             return False
-        a = self._n_batches
-        first = log.column("batches/first_row", a, n)
-        keep = first < self.n_samples  # rows not readable yet come with a later poll
-        if not keep.any():
-            return False
-        n = a + int(np.flatnonzero(keep)[-1]) + 1
-        first = first[: n - a]
-        self._batch_host.append(log.column("batches/host_time", a, n))
+        n = int(keep[-1]) + 1
+        first = b["first_row"][:n]
+        self._batch_host.append(b["host_time"][:n])
         self._batch_first.append(first)
-        self._batch_rows.append(log.column("batches/n_rows", a, n))
+        self._batch_rows.append(b["n_rows"][:n])
         self._batch_t.append(log.column("samples/t", int(first[0]), int(first[-1]) + 1)[first - first[0]])
-        self._n_batches = n
+        self._n_batches += n
         return True
 
     def _read_events(self, log: LogReader) -> bool:
