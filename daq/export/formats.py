@@ -82,15 +82,16 @@ def topic(table: Table) -> str:
     return f"/estimates/{table.method}" if table.method is not None else f"/{table.name}"
 
 
-def _rows_as_lists(chunk: dict[str, np.ndarray]) -> dict[str, list]:
-    """Columns as Python lists, NaN as None (JSON has no NaN)."""
-    out = {}
-    for name, v in chunk.items():
-        values = v.tolist()
-        if v.dtype.kind == "f" and np.isnan(v).any():
-            values = [None if x != x else x for x in values]
-        out[name] = values
-    return out
+def _json_values(v: np.ndarray) -> list[str]:
+    """A column as JSON texts: numbers in shortest round-trip form, null for NaN (JSON has none)."""
+    if v.dtype.kind == "f":
+        out = list(map(float.__repr__, v.astype(np.float64).tolist()))
+        for i in np.flatnonzero(~np.isfinite(v)).tolist():
+            out[i] = "null"
+        return out
+    if v.dtype.kind in "iub":
+        return list(map(int.__repr__, v.astype(np.int64).tolist()))
+    return [json.dumps(x) for x in v.tolist()]
 
 
 def device_times_of_events(src: ExportSource, events: dict[str, np.ndarray]) -> np.ndarray:
@@ -117,17 +118,17 @@ def write_mcap(src: ExportSource, tables: list[Table], out: Path, progress: Prog
             channel_id = w.register_channel(topic(table), "json", schema_id,
                                             metadata={"dimension": table.dim})
             seq = 0
+            template = "{" + ",".join(f'"{c.name}":%s' for c in table.columns) + "}"  # a JSON object per row
             for chunk in src.iter_chunks(table, CHUNK_ROWS):
                 if table.name == "events":
                     times = device_times_of_events(src, chunk)
                 else:
                     times = np.asarray(chunk[table.time_column], dtype=np.float64)
                 log_ns = np.rint(np.maximum(np.nan_to_num(times, nan=0.0), 0.0) * 1e9).astype(np.uint64).tolist()
-                cols = _rows_as_lists(chunk)
-                names = list(cols)
-                for i, row in enumerate(zip(*cols.values())):
-                    data = json.dumps(dict(zip(names, row)), allow_nan=False, separators=(",", ":")).encode()
-                    w.add_message(channel_id, log_time=log_ns[i], data=data, publish_time=log_ns[i], sequence=seq)
+                cols = [_json_values(chunk[c.name]) for c in table.columns]
+                for i, row in enumerate(zip(*cols)):
+                    w.add_message(channel_id, log_time=log_ns[i], data=(template % row).encode(),
+                                  publish_time=log_ns[i], sequence=seq)
                     seq += 1
                 progress(len(log_ns))
         w.finish()
