@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -223,13 +224,18 @@ def test_the_sessions_page_ends_with_the_session_however_it_ends(tmp_path):
             acq.kill()
 
 
-def test_view_mistakes_are_one_line_and_exit_2(tmp_path, capsys):
+def test_view_mistakes_are_one_line_and_exit_2(sim_log, tmp_path, capsys):
     assert main(["view", str(tmp_path / "none.h5"), "--port", "0"]) == 2
     assert main(["view", str(tmp_path / "none.h5"), "--port", "70000"]) == 2
     (tmp_path / "bad.h5").write_bytes(b"not hdf5")
     assert main(["view", str(tmp_path / "bad.h5"), "--port", "0"]) == 2
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        assert main(["view", str(sim_log), "--port", str(busy.getsockname()[1])]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "none.h5" in err[0] and "--port 70000" in err[1] and "bad.h5" in err[2]
+    assert len(err) == 4 and "none.h5" in err[0] and "--port 70000" in err[1] and "bad.h5" in err[2]
+    assert "cannot listen" in err[3]
 
 
 def test_envelope_keeps_every_bins_extremes_while_it_doubles():
