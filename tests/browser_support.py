@@ -72,10 +72,25 @@ def chromium_browser(tmp_path: Path, executable: Path | None = None):
         context = pw.chromium.launch_persistent_context(
             str(profile), executable_path=str(executable), headless=True, args=LAUNCH_FLAGS,
             viewport={"width": 1400, "height": 1000})
+        _lower_priority()
         try:
             yield context
         finally:
             context.close()
+
+
+def _lower_priority() -> None:
+    """The test's Chromium (its zygote included, so the renderers forked later too) at the lowest
+    CPU priority: on a busy machine the browser must not starve the session it watches (the rig's
+    watchdog stops a host that is silent for 500 ms)."""
+    import psutil
+
+    for p in psutil.Process().children(recursive=True):
+        try:
+            if "chrom" in p.name():
+                p.nice(19)
+        except psutil.Error:
+            pass  # gone already
 
 
 def image(png: bytes) -> np.ndarray:

@@ -20,11 +20,14 @@ from rigcore.errors import UserError
 
 STOP_TIMEOUT_S = 10.0
 PR_SET_PDEATHSIG = 1
+VIEWER_NICENESS = 10
 
 
 def _end_with_parent() -> None:
-    """In the child, before exec: Linux sends it SIGTERM when the session's process dies, however
-    it dies (a SIGKILL included), so a page never outlives its session."""
+    """In the child, before exec: a lower CPU priority than the session's (serving browsers yields
+    to recording), and on Linux a SIGTERM when the session's process dies, however it dies (a
+    SIGKILL included), so a page never outlives its session."""
+    os.nice(VIEWER_NICENESS)
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
