@@ -9,7 +9,7 @@ from typing import Callable
 
 import numpy as np
 
-from .dataset import column_attrs, root_attrs, to_dataset
+from .dataset import root_attrs, to_dataset
 from .tables import Column, ExportSource, Table, device_times
 
 CHUNK_ROWS = 65536

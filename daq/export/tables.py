@@ -242,8 +242,3 @@ def _attr_value(value: Any) -> Any:
         except json.JSONDecodeError:
             return value
     return value.item() if isinstance(value, np.generic) else value
-
-
-def attrs_as_text(attrs: dict[str, Any]) -> dict[str, str]:
-    """Root attributes as text (JSON for structured values), for formats with string metadata."""
-    return {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in attrs.items()}
