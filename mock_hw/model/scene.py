@@ -159,6 +159,29 @@ class QuadcopterMotion:
 
 
 @dataclass(frozen=True)
+class FlightMotion:
+    """A multicopter-like flight from a spectrum: the body specific force is thrust along body Z
+    (gravity's magnitude on average) plus fluctuations, and the body rate a random process, each
+    channel a seeded random-phase multisine up to max_freq_hz whose power falls as
+    1 / (1 + (f / accel_corner_hz)^2) (forces) or 1 / (1 + (f / rate_corner_hz)^2)^2 (rates: the
+    airframe's inertia integrates the torques once more), plus flat vibration of the specific
+    force between vibration_low_hz and max_freq_hz."""
+
+    kind: str = "flight"
+    accel_rms_m_s2: Vec3 = (0.7, 0.7, 1.0)
+    """RMS of each body axis' specific force about its mean (0, 0, g), vibration excluded."""
+    rate_rms_rad_s: Vec3 = (1.0, 1.0, 0.6)
+    accel_corner_hz: float = 1.5
+    rate_corner_hz: float = 2.0
+    max_freq_hz: float = 50.0
+    vibration_rms_m_s2: float = 0.2
+    """RMS of the flat vibration band, per axis."""
+    vibration_low_hz: float = 20.0
+    components: int = 120
+    """Sinusoids per channel (spectrum and vibration each)."""
+
+
+@dataclass(frozen=True)
 class RateTableMotion:
     """Constant-rate steps about one body axis at a time (smooth transitions), gravity only."""
 
@@ -194,7 +217,8 @@ class ReplayMotion:
     """Time covered by the file after start_s."""
 
 
-MotionConfig = Union[StaticMotion, ConstantMotion, SinesMotion, QuadcopterMotion, RateTableMotion, ReplayMotion]
+MotionConfig = Union[StaticMotion, ConstantMotion, SinesMotion, QuadcopterMotion, FlightMotion, RateTableMotion,
+                     ReplayMotion]
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from .scene import (
     QUARTER_TURN,
     ConstantMotion,
     DiscConfig,
+    FlightMotion,
     QuadcopterMotion,
     RateTableMotion,
     ReplayMotion,
@@ -27,7 +28,7 @@ from .scene import (
     check_replay_span,
 )
 
-_MOTIONS = {m.kind: m for m in (StaticMotion(), ConstantMotion(), SinesMotion(), QuadcopterMotion(),
+_MOTIONS = {m.kind: m for m in (StaticMotion(), ConstantMotion(), SinesMotion(), QuadcopterMotion(), FlightMotion(),
                                 RateTableMotion(), ReplayMotion())}
 
 
@@ -315,12 +316,23 @@ def _read_motion(t: _Table, base_dir: Path):
         elif isinstance(default, int):
             values[f.name] = t.integer(f.name, default, minimum=0 if f.name.startswith("gust") else 1)
         else:
-            nonneg = kind == "quadcopter" or f.name.endswith("_freq_hz")
+            nonneg = kind in ("quadcopter", "flight") or f.name.endswith("_freq_hz")
             values[f.name] = t.number(f.name, default, minimum=0.0 if nonneg else None)
     if kind == "sines":
         for key in ("accel_freq_hz", "omega_freq_hz"):
             if any(x < 0 for x in values[key]):
                 raise t.error(key, "frequencies must be >= 0")
+    if kind == "flight":
+        if any(x < 0 for x in values["accel_rms_m_s2"] + values["rate_rms_rad_s"]):
+            raise t.error("accel_rms_m_s2" if min(values["accel_rms_m_s2"]) < 0 else "rate_rms_rad_s",
+                          "RMS values must be >= 0")
+        for key in ("accel_corner_hz", "rate_corner_hz"):
+            if not 0 < values[key] < values["max_freq_hz"] <= 1000.0:
+                raise t.error(key, f"need 0 < {key} < max_freq_hz <= 1000")
+        if not 0 < values["vibration_low_hz"] < values["max_freq_hz"]:
+            raise t.error("vibration_low_hz", "need 0 < vibration_low_hz < max_freq_hz")
+        if values["components"] > 2000:
+            raise t.error("components", f"at most 2000, got {values['components']}")
     if kind == "quadcopter":
         for key in ("path_freq_hz", "gust_freq_hz"):
             if values[key] <= 0:
