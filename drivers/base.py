@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-from drivers.protocol import (
+from wire import (
     PROTOCOL_VERSION,
     Ack,
     Frame,

@@ -9,8 +9,8 @@ from typing import Callable
 import can
 
 from drivers.base import RETRIES, Rig
-from drivers.protocol import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
-from drivers.protocol.can_map import RATE_MAX_RAD_S
+from wire import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
+from wire.can_map import RATE_MAX_RAD_S
 from drivers.serial_rig import one_line
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo

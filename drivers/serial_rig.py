@@ -4,7 +4,7 @@ from __future__ import annotations
 import serial
 
 from drivers.base import Rig
-from drivers.protocol import DELIMITER, Frame, FrameDecoder, Message, encode
+from wire import DELIMITER, Frame, FrameDecoder, Message, encode
 from rigcore.errors import LinkError
 
 READ_TIMEOUT_S = 0.05

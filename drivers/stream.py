@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.protocol import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
+from wire import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import can
 
-from drivers.protocol import (
+from wire import (
     Ack,
     CanDecoder,
     Frame,

@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from drivers.protocol import Heartbeat, Message, Nak, Samples
+from wire import Heartbeat, Message, Nak, Samples
 
 from .faults import FaultConfig, FaultInjector
 from .firmware import Firmware

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.protocol import (
+from wire import (
     PROTOCOL_VERSION,
     Ack,
     ErrorCode,

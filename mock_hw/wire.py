@@ -1,4 +1,4 @@
-"""Between the firmware's messages and a link's units, through the one codec (`drivers.protocol`):
+"""Between the firmware's messages and a link's units, through the one codec (`wire/`):
 COBS/CRC frames on byte links, the CAN mapping on CAN links. Outgoing frames pass the fault
 injector here, after framing, so faults hit what really travels."""
 from __future__ import annotations
@@ -7,7 +7,7 @@ from abc import ABC, abstractmethod
 
 import can
 
-from drivers.protocol import CanDecoder, Frame, FrameDecoder, Message, Samples, encode, encode_can
+from wire import CanDecoder, Frame, FrameDecoder, Message, Samples, encode, encode_can
 
 from .faults import FaultInjector
 

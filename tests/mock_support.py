@@ -15,7 +15,7 @@ import numpy as np
 import serial
 import tomli_w
 
-from drivers.protocol import CanDecoder, Frame, FrameDecoder, Heartbeat, Message, Samples, State, Status, encode, encode_can
+from wire import CanDecoder, Frame, FrameDecoder, Heartbeat, Message, Samples, State, Status, encode, encode_can
 from mock_hw.model import Simulator, load_scene
 
 REPO = Path(__file__).resolve().parents[1]

@@ -11,7 +11,7 @@ import tomli_w
 from acquire_support import assert_rows_match_simulator, link_args, raw_counts_exact, rig_mock
 from daq.cli import main
 from daq.layout import LogReader, read_estimates
-from drivers.protocol import CanId
+from wire import CanId
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import virtual_rig

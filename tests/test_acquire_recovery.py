@@ -11,7 +11,7 @@ from daq.session import Session, StopRequest
 from daq.session import runner
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionSettings
-from drivers.protocol import Fault, State, Status
+from wire import Fault, State, Status
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo

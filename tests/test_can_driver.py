@@ -7,7 +7,7 @@ import pytest
 
 from drivers import open_rig, parse_can_spec
 from drivers.can_rig import CanRig
-from drivers.protocol import ErrorCode, Hello, Samples, SetSpeed, StartStream, State, Status, StopStream, encode_can
+from wire import ErrorCode, Hello, Samples, SetSpeed, StartStream, State, Status, StopStream, encode_can
 from drivers.testing import CanPeer, ack, info_reply, nak
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.protocol import (
+from wire import (
     Ack,
     CanDecoder,
     CanId,
@@ -221,7 +221,7 @@ def test_bus_load_table_in_the_docs():
 
 def test_a_pause_inside_a_row_loses_nothing_until_the_row_is_stale():
     """A quiet bus hands over complete rows but keeps a row whose frames are still coming."""
-    from drivers.protocol import CanDecoder, Samples, encode_can
+    from wire import CanDecoder, Samples, encode_can
 
     msg = Samples.build(0, np.array([10, 20], dtype=np.uint32), np.ones((2, 3), dtype=np.int32),
                         np.zeros((2, 3), dtype=np.uint32), np.zeros((2, 3)))

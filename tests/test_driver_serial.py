@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from drivers import open_rig
-from drivers.protocol import (
+from wire import (
     Ack,
     ErrorCode,
     Fault,

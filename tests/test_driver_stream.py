@@ -5,7 +5,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.protocol import Samples
+from wire import Samples
 from drivers.stream import SampleAssembler
 from rigcore.riginfo import RigInfo
 

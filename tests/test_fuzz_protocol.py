@@ -19,7 +19,7 @@ from cobs import cobs
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.protocol import (
+from wire import (
     Ack,
     CanDecoder,
     CanId,
@@ -36,7 +36,7 @@ from drivers.protocol import (
     encode,
     encode_can,
 )
-from drivers.protocol.messages import MESSAGE_CLASSES, unpack_payload
+from wire.messages import MESSAGE_CLASSES, unpack_payload
 from fuzz_support import fuzz_settings
 from rigcore.errors import ProtocolError
 from rigcore.riginfo import RigInfo

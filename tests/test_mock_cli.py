@@ -15,7 +15,7 @@ import pytest
 import serial
 
 from daq.layout import LogReader
-from drivers.protocol import Hello, Info, Samples, SetSpeed, StartStream
+from wire import Hello, Info, Samples, SetSpeed, StartStream
 from mock_hw.model import load_scene
 from mock_support import (REPO, RawSerial, RigMockProcess, reference_rows, scene_table, stream_until,
                           wrapped_counts_error, write_scene)

@@ -10,7 +10,7 @@ import can
 import pytest
 from cobs import cobs
 
-from drivers.protocol import (
+from wire import (
     Ack, ErrorCode, Fault, Heartbeat, Hello, Info, Nak, Samples, SetSpeed, StartStream, State, Status,
 )
 from mock_hw.emulator import EmulatorConfig

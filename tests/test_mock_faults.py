@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import serial
 
-from drivers.protocol import Hello, Samples, StartStream
+from wire import Hello, Samples, StartStream
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig, FaultInjector
 from mock_hw.model import Simulator, load_scene

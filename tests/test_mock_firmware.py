@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from drivers.protocol import (
+from wire import (
     Ack, ErrorCode, Fault, Frame, Heartbeat, Hello, Info, MsgType, Nak, Samples, SetSpeed, StartStream,
     State, Status, StopStream,
 )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import serial
 
-from drivers.protocol import Hello, Info
+from wire import Hello, Info
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import EmulatorThread, make_emulator

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.protocol import (
+from wire import (
     Ack,
     Fault,
     FrameDecoder,
@@ -28,7 +28,7 @@ from drivers.protocol import (
     encode,
     time_to_us,
 )
-from drivers.protocol.framing import MAX_FRAME
+from wire.framing import MAX_FRAME
 from rigcore.riginfo import RigInfo
 
 f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.protocol import CanDecoder, FrameDecoder, MsgType, Samples, encode, encode_can
-from drivers.protocol.messages import MESSAGE_CLASSES
+from wire import CanDecoder, FrameDecoder, MsgType, Samples, encode, encode_can
+from wire.messages import MESSAGE_CLASSES
 from rigcore.riginfo import RigInfo
 
 VECTORS = json.loads((Path(__file__).parent / "vectors" / "frames.json").read_text())

@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from drivers import Rig, open_rig
-from drivers.protocol import Fault, State
+from wire import Fault, State
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
 

@@ -7,7 +7,7 @@ from collections import deque
 
 import can
 
-from drivers.protocol import CanId
+from wire import CanId
 
 FRAMES_LOW_WATER = 256
 """A CAN link takes more rows from the emulator only while fewer frames than this wait."""

@@ -77,7 +77,7 @@ _SIMPLE = {Hello: CanId.HELLO, StartStream: CanId.START_STREAM, StopStream: CanI
 @functools.lru_cache(maxsize=1)
 def load_dbc() -> cantools.database.can.Database:
     """The packaged `rig.dbc`."""
-    text = resources.files("drivers.protocol").joinpath("rig.dbc").read_text(encoding="utf-8")
+    text = resources.files("wire").joinpath("rig.dbc").read_text(encoding="utf-8")
     return cantools.database.load_string(text, database_format="dbc")
 
 

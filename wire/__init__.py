@@ -1,7 +1,7 @@
 """The rig wire protocol (docs/protocol.md): serial framing, messages, scaling and the CAN mapping.
 
 Both ends (host drivers and the emulated firmware) use this package and nothing else to speak
-to each other.
+to each other. It sits below `drivers/` and `mock_hw/` and imports only `rigcore`.
 """
 from .can_map import CAN_BITRATE, CanDecoder, CanId, encode_can, load_dbc
 from .framing import DELIMITER, Frame, FrameDecoder, decode_frame, encode
