@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-import estimator.bench.benchmark as benchmark
+import bench.benchmark as benchmark
 from daq.cli import main
-from estimator.bench.configs import config
-from estimator.bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
-from estimator.bench.pareto import pareto_front
-from estimator.bench.runner import run_config
-from estimator.bench.scenes import STEP_AT_S, STEP_M_S2, build_scene, simulate, step_run
+from bench.configs import config
+from bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
+from bench.pareto import pareto_front
+from bench.runner import run_config
+from bench.scenes import STEP_AT_S, STEP_M_S2, build_scene, simulate, step_run
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 REQUIRED = {"method", "params", "scene", "samples_per_s", "latency_s", "rms_error_m_s2", "crb_ratio",

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from estimator import Invalid
-from estimator.bench.conditions import FULL_SCALE_M_S2, conditions
-from estimator.bench.configs import config
-from estimator.bench.metrics import rms, scored
-from estimator.bench.runner import run_config
-from estimator.bench.scenes import build_scene, simulate
-from estimator.bench.stability import SWEEP_METHODS
+from bench.conditions import FULL_SCALE_M_S2, conditions
+from bench.configs import config
+from bench.metrics import rms, scored
+from bench.runner import run_config
+from bench.scenes import build_scene, simulate
+from bench.stability import SWEEP_METHODS
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 DISC_METHODS = ["quarter-turn", "demod", "kalman"]

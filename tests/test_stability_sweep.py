@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from estimator.bench.conditions import conditions
-from estimator.bench.stability import SWEEP_METHODS, Point, boundary, run_sweeps
+from bench.conditions import conditions
+from bench.stability import SWEEP_METHODS, Point, boundary, run_sweeps
 
 
 @pytest.fixture(scope="module")

@@ -40,14 +40,14 @@ def run(args: argparse.Namespace) -> int:
     figures = _directory(args.figures, "--figures") if args.figures else out
     command = _command(args)
     if args.real_flight:
-        from estimator.bench.real_flight import write_real_flight
+        from bench.real_flight import write_real_flight
 
         path = write_real_flight(out, command, progress=not args.quiet)
         print(f"{path}: written")
         return 0
-    from estimator.bench.benchmark import run_bench, write_results
-    from estimator.bench.charts import write_charts
-    from estimator.bench.summary import summary_markdown
+    from bench.benchmark import run_bench, write_results
+    from bench.charts import write_charts
+    from bench.summary import summary_markdown
 
     records = run_bench(args.quick, progress=not args.quiet)
     write_results(records, out / "results.json")

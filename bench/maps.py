@@ -12,7 +12,7 @@ from .report import stability_markdown
 from .stability import boundaries, run_sweeps, to_json
 from .stability_charts import write_condition_chart
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str] | None = None) -> int:

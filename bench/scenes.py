@@ -23,7 +23,7 @@ from rigcore.batch import SampleBatch
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.riginfo import RigInfo
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 STEP_M_S2 = 1.0
 STEP_AT_S = 1.5
 """The step scene: specific force (0, 0, g) until STEP_AT_S (longer than the longest window of the

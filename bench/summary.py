@@ -38,7 +38,7 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
         f"- RMS error: valid estimates referring to t >= {WARMUP_S:g} s against the true specific force "
         "at the estimate's time, over the three axes;",
         "- CRB ratio: mean-square error / Cramer-Rao bound (per axis sigma^2/N for N samples per disc "
-        "in the configuration's span; see `estimator/bench/metrics.py`); 1 is efficient; on scenes "
+        "in the configuration's span; see `bench/metrics.py`); 1 is efficient; on scenes "
         "with motion or sensor bias it measures how far the error is above the noise floor.",
         "",
     ]

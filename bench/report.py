@@ -154,7 +154,7 @@ def stability_markdown(points: list[Point], bounds: list[Boundary], delays: dict
         f"- **floor**: the method's error at the benign value; **fails**: the first swept value whose error "
         f"exceeds {FAIL_FACTOR:g} x the floor (RMS over the three axes of the valid estimates that refer to "
         "t >= 1 s, against the true specific force);",
-        "- **predicted**: the value where the first-order error model of `estimator/bench/physics.py` adds "
+        "- **predicted**: the value where the first-order error model of `bench/physics.py` adds "
         f"sqrt({FAIL_FACTOR:g}^2 - 1) x floor in quadrature ('-': no boundary expected, or no closed form);",
         f"- **flagged from**: the first value where fewer than {AVAILABLE:.0%} of the estimates are valid: the "
         "method says it cannot estimate (the reasons are in the charts' data);",
