@@ -11,12 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .configs import bench_methods  # noqa: E402
 from .machine import machine_line  # noqa: E402
 from .pareto import pareto_front  # noqa: E402
-
-STYLE = {"quarter-turn": ("o", "tab:red"), "demod": ("s", "tab:blue"), "kalman": ("^", "tab:green"),
-         "strapdown": ("D", "tab:gray")}
-"""Marker and colour of each method (shared with the stability charts)."""
 
 CHARTS = {
     "bench-accuracy-throughput.png": ("samples_per_s", "throughput (samples/s, one thread)", True),
@@ -31,11 +28,11 @@ def _finite(v) -> bool:
 
 def _panel(ax, recs: list[dict], key: str, xlabel: str, larger_better: bool) -> None:
     recs = [r for r in recs if _finite(r[key]) and _finite(r["rms_error_m_s2"]) and r["rms_error_m_s2"] > 0]
-    for method, (marker, colour) in STYLE.items():
-        pts = [r for r in recs if r["method"] == method]
+    for spec in bench_methods():  # each method in the style it declares
+        pts = [r for r in recs if r["method"] == spec.name]
         if pts:
-            ax.scatter([r[key] for r in pts], [r["rms_error_m_s2"] for r in pts], marker=marker, c=colour,
-                       s=28, label=method, alpha=0.85, edgecolors="none")
+            ax.scatter([r[key] for r in pts], [r["rms_error_m_s2"] for r in pts], marker=spec.style.marker,
+                       c=spec.style.colour, s=28, label=spec.name, alpha=0.85, edgecolors="none")
     if recs:
         x = np.array([r[key] for r in recs])
         y = np.array([r["rms_error_m_s2"] for r in recs])

@@ -1,10 +1,10 @@
-"""The estimator configurations a benchmark compares: every method with its parameter sets
-(window length, output rate, filter tuning)."""
+"""The estimator configurations a benchmark compares: every registered method with its parameter
+sets (window length, output rate, filter tuning; a method without a grid here: its defaults)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from estimator import Estimator, make_estimator
+from estimator import Estimator, Inputs, MethodSpec, make_estimator, make_params, method_spec, method_specs
 from rigcore.riginfo import RigInfo
 
 
@@ -32,9 +32,17 @@ class Config:
         return " ".join([self.method] + parts)
 
     @property
+    def spec(self) -> MethodSpec:
+        return method_spec(self.method)
+
+    @property
     def uses_fixed(self) -> bool:
-        """Strapdown reads the fixed twins instead of the disc sensors."""
-        return self.method == "strapdown"
+        """The method reads the fixed twins instead of the disc sensors."""
+        return self.spec.inputs is Inputs.FIXED
+
+    def typed_params(self):
+        """The method's parameter dataclass: these parameters, defaults for the rest."""
+        return make_params(self.method, **self.param_dict)
 
     def make(self, rig: RigInfo) -> Estimator:
         return make_estimator(self.method, rig, **self.param_dict)
@@ -42,6 +50,18 @@ class Config:
 
 def config(method: str, **params) -> Config:
     return Config(method, tuple(sorted(params.items())))
+
+
+def bench_methods() -> list[MethodSpec]:
+    """Every registered method, those on the discs first, then the fixed-sensor baselines (the
+    order of the tables and legends)."""
+    return sorted(method_specs(), key=lambda s: s.inputs is Inputs.FIXED)
+
+
+def with_defaults(configs: list[Config]) -> list[Config]:
+    """`configs`, then the defaults of every registered method they leave out."""
+    named = {c.method for c in configs}
+    return configs + [config(s.name) for s in bench_methods() if s.name not in named]
 
 
 _LABELS = {"window_turns": "K", "rate_hz": "out", "accel_process_noise": "qa", "bias_process_noise": "qb",
@@ -64,7 +84,7 @@ def bench_configs(quick: bool = False) -> list[Config]:
     out += [config("strapdown"), config("strapdown", rate_hz=100.0)]
     if not quick:
         out += [config("strapdown", rate_hz=400.0)]
-    return out
+    return with_defaults(out)
 
 
 def kalman(accel_process_noise: float, bias_process_noise: float, rate_hz: float = 100.0) -> Config:

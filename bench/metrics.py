@@ -6,9 +6,10 @@ Over whole turns the least-squares fit of [cos, sin, 1] to N samples gives each 
 variance 2 s_d^2 / N, which is the bound for unbiased estimates from those N samples; the two
 discs that see a body axis fused by inverse variance give 2 / (N (1/s_a^2 + 1/s_b^2)), i.e.
 s^2 / N for equal sensors. N is the number of samples per disc the rig delivers within the
-configuration's span: a whole turn for quarter-turn, K turns for demod, 1/rate_hz (or one
-sample) for strapdown (fixed sensors give s^2 / N directly), and for kalman, which has no finite
-window, twice its measured group delay (a boxcar of N samples has a group delay of N/2 samples).
+configuration's span, the window the method declares (`MethodSpec.span_s`: a whole turn for
+quarter-turn, K turns for demod, 1/rate_hz or one sample for strapdown, whose fixed sensors give
+s^2 / N directly), or for a method without a finite window (kalman) twice its measured group
+delay (a boxcar of N samples has a group delay of N/2 samples).
 The ratio reported is mean-square error / bound (1 = efficient for the data spanned).
 """
 from __future__ import annotations
@@ -17,6 +18,7 @@ import math
 
 import numpy as np
 
+from estimator import Timing
 from estimator.fusion import COS_DISC, SIN_DISC
 
 from .configs import Config
@@ -44,17 +46,14 @@ def rms(err: np.ndarray, axis=None):
     return np.sqrt(np.mean(err * err, axis=axis))
 
 
+def timing(run: SimRun) -> Timing:
+    return Timing(turn_s(run), 1.0 / samples_per_s(run))
+
+
 def span_s(cfg: Config, run: SimRun, group_delay_s: float) -> float:
     """The time span of data behind one estimate (see the module docstring)."""
-    p = cfg.param_dict
-    if cfg.method == "quarter-turn":
-        return turn_s(run)
-    if cfg.method == "demod":
-        return p.get("window_turns", 4) * turn_s(run)
-    if cfg.method == "strapdown":
-        rate = p.get("rate_hz")
-        return 1.0 / samples_per_s(run) if rate is None else 1.0 / rate
-    return 2.0 * group_delay_s
+    span = cfg.spec.span_s(cfg.typed_params(), timing(run))
+    return 2.0 * group_delay_s if span is None else span
 
 
 def crb_m2_s4(cfg: Config, run: SimRun, group_delay_s: float) -> float:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .configs import Config, config
+from .configs import Config, bench_methods, config
 from .machine import machine_info, machine_line
 from .metrics import WARMUP_S, rms
 from .runner import run_config, warm_up
@@ -22,8 +22,9 @@ STILL_FROM_S = 12.0
 
 
 def real_flight_configs(noise_var: float) -> list[tuple[Config, str]]:
-    """(configuration, note) pairs: the defaults, and kalman told the sensors' real noise."""
-    return [
+    """(configuration, note) pairs: the defaults, and kalman told the sensors' real noise; then
+    the defaults of every registered method not listed."""
+    listed = [
         (config("quarter-turn"), "nearest samples to the quarter angles"),
         (config("demod", window_turns=1), ""),
         (config("demod"), "defaults"),
@@ -34,6 +35,8 @@ def real_flight_configs(noise_var: float) -> list[tuple[Config, str]]:
         (config("strapdown"), "fixed sensors, every sample"),
         (config("strapdown", rate_hz=100.0), "fixed sensors, 10 ms means"),
     ]
+    named = {cfg.method for cfg, _ in listed}
+    return listed + [(config(s.name), "defaults") for s in bench_methods() if s.name not in named]
 
 
 def _row(cfg: Config, note: str, run: SimRun) -> dict:

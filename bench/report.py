@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .conditions import BASE_NOISE_VAR, DISC_HZ, FULL_SCALE_M_S2, RADIUS_M, Condition, conditions
-from .physics import expectation
+from .physics import expectation, sweep_timing
 from .stability import AVAILABLE, FAIL_FACTOR, SWEEP_METHODS, Boundary, Point
 
 
@@ -18,13 +18,11 @@ def _v(x, unit: str = "") -> str:
 
 
 def _span_samples(method: str) -> float:
-    cfg, sampling = SWEEP_METHODS[method]
-    per_turn = 4.0 if sampling == "quarter-turn" else 4000.0 * 2 * math.pi / 100.0
-    if method == "demod":
-        return cfg.param_dict.get("window_turns", 4) * per_turn
-    if method == "strapdown":
-        return 4000.0 / cfg.param_dict["rate_hz"]
-    return per_turn
+    """Samples per disc behind one estimate in the sweep (a turn's for a method without a window)."""
+    cfg, _ = SWEEP_METHODS[method]
+    timing = sweep_timing(method)
+    span = cfg.spec.span_s(cfg.typed_params(), timing)
+    return (timing.turn_s if span is None else span) / timing.sample_period_s
 
 
 def _fails(b: Boundary, unit: str) -> str:

@@ -12,20 +12,20 @@ from tqdm import tqdm
 from estimator.flags import Invalid
 
 from .conditions import Condition, conditions
-from .configs import Config, config
+from .configs import Config, bench_methods, config
 from .metrics import crb_m2_s4, rms, scored
 from .runner import run_config, warm_up
 from .scenes import SimRun, step_run
 
-SWEEP_METHODS: dict[str, tuple[Config, object]] = {
+SWEEP_SETUPS: dict[str, tuple[Config, object]] = {
     "quarter-turn": (config("quarter-turn"), "quarter-turn"),
-    "demod": (config("demod"), 4000.0),
-    "kalman": (config("kalman"), 4000.0),
     "strapdown": (config("strapdown", rate_hz=100.0), 4000.0),
 }
-"""Method -> (configuration, sampling it runs on): each method's defaults on its own sampling
-(quarter-turn on quarter-turn triggered samples, the others at 4000/s; strapdown averaged to
-100 estimates/s like the windowed methods)."""
+"""Where a method's sweep setup is not its defaults at 4000 samples/s: quarter-turn on quarter-turn
+triggered samples, strapdown averaged to 100 estimates/s like the windowed methods."""
+SWEEP_METHODS: dict[str, tuple[Config, object]] = {
+    s.name: SWEEP_SETUPS.get(s.name, (config(s.name), 4000.0)) for s in bench_methods()}
+"""Every registered method -> (configuration, sampling it runs on)."""
 FAIL_FACTOR = 2.0
 AVAILABLE = 0.5
 """A method is counted as flagging a point when fewer than this fraction of its estimates are valid."""

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .charts import STYLE  # noqa: E402
+from .configs import bench_methods  # noqa: E402
 from .conditions import DISC_HZ, Condition  # noqa: E402
 from .stability import FAIL_FACTOR, Boundary, Point  # noqa: E402
 
@@ -23,7 +23,8 @@ def _x(cond: Condition, pts: list[Point]) -> list[tuple[float, Point]]:
 def write_condition_chart(cond: Condition, points: list[Point], bounds: list[Boundary], path: Path,
                           machine: str) -> Path:
     fig, (ax_e, ax_v) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for method, (marker, colour) in STYLE.items():
+    for spec in bench_methods():  # each method in the style it declares
+        method, marker, colour = spec.name, spec.style.marker, spec.style.colour
         pts = [p for p in points if p.method == method]
         if not pts:
             continue

@@ -4,7 +4,10 @@ from .base import Estimator
 from .estimates import Estimates
 from .flags import Invalid
 from .params import EstimatorParamError, ParamInfo, parse_assignments
-from .registry import MethodInfo, list_methods, make_estimator, method_names, method_params
+from .registry import (MethodInfo, list_methods, make_estimator, make_params, method_names, method_params,
+                       method_spec, method_specs, register)
+from .spec import ChartStyle, Inputs, MethodSpec, Timing
 
-__all__ = ["Estimator", "Estimates", "EstimatorParamError", "Invalid", "MethodInfo", "ParamInfo",
-           "list_methods", "make_estimator", "method_names", "method_params", "parse_assignments"]
+__all__ = ["ChartStyle", "Estimator", "Estimates", "EstimatorParamError", "Inputs", "Invalid", "MethodInfo",
+           "MethodSpec", "ParamInfo", "Timing", "list_methods", "make_estimator", "make_params", "method_names",
+           "method_params", "method_spec", "method_specs", "parse_assignments", "register"]

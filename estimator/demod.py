@@ -30,6 +30,7 @@ from .fusion import fuse
 from .grid import OutputGrid, forward_fill
 from .params import param
 from .rate import RateFromDC
+from .spec import ChartStyle, MethodSpec, Timing
 
 SUPERBLOCK = 1024
 """Blocks per restart of the running sums."""
@@ -166,3 +167,16 @@ class DemodEstimator(Estimator):
         omega, rate_reason = self._rate.process(t_s, dc, rate, usable, var[:, :, 2])
         valid = np.isfinite(accel).all(axis=1)
         return Estimates(t_s, accel, omega, valid, reason | rate_reason, dc)
+
+
+def _response(params: DemodParams, f_hz: float, timing: Timing) -> complex:
+    """The fit averages the acceleration over its window of K turns: sinc(f K T)."""
+    return complex(np.sinc(f_hz * params.window_turns * timing.turn_s))
+
+
+SPEC = MethodSpec(
+    name="demod", estimator=DemodEstimator, params=DemodParams,
+    summary="least-squares fit of cos, sin, 1 over a sliding window of whole turns, two discs fused",
+    style=ChartStyle("s", "tab:blue"),
+    span_s=lambda params, timing: params.window_turns * timing.turn_s,
+    response=_response)

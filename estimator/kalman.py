@@ -30,6 +30,7 @@ from .flags import Invalid, bit
 from .grid import OutputGrid
 from .params import param
 from .rate import RateFromDC
+from .spec import ChartStyle, MethodSpec
 from .trig import sincos
 
 _GAP = np.uint32(Invalid.GAP)
@@ -259,3 +260,10 @@ class KalmanEstimator(Estimator):
         dc[~dc_ok] = np.nan
         omega, rate_reason = self._rate.process(t_end, dc, w, dc_ok, var[:, 3:6])
         return Estimates(t_end, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)
+
+
+SPEC = MethodSpec(
+    name="kalman", estimator=KalmanEstimator, params=KalmanParams,
+    summary="state-space filter over every sample: body acceleration and each disc's DC level as "
+            "random walks, Joseph-form updates",
+    style=ChartStyle("^", "tab:green"))

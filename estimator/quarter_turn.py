@@ -29,6 +29,7 @@ from .flags import Invalid
 from .fusion import fuse
 from .params import param
 from .rate import RateFromDC
+from .spec import ChartStyle, MethodSpec, Timing
 
 HALF_PI = 0.5 * math.pi
 _GAP = np.uint32(Invalid.GAP)
@@ -375,3 +376,18 @@ class QuarterTurnEstimator(Estimator):
         ok = np.isfinite(dc)
         omega, rate_reason = self._rate.process(t, dc, w, ok, dcv)
         return Estimates(t, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)
+
+
+def _response(params: QuarterTurnParams, f_hz: float, timing: Timing) -> complex:
+    """Each axis is the mean of a cos pair and a sin pair, each pair half a turn apart and centred
+    an eighth of a turn either side of the estimate's instant."""
+    return complex(math.cos(math.pi * f_hz * timing.turn_s / 2) * math.cos(math.pi * f_hz * timing.turn_s / 4))
+
+
+SPEC = MethodSpec(
+    name="quarter-turn", estimator=QuarterTurnEstimator, params=QuarterTurnParams,
+    summary="the paper's method: samples at the four quarter angles of each turn, half-differences, "
+            "two discs averaged; one estimate per turn",
+    style=ChartStyle("o", "tab:red"),
+    span_s=lambda params, timing: timing.turn_s,
+    response=_response)

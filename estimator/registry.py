@@ -1,16 +1,38 @@
-"""The methods by name: `make_estimator`, their names, and their parameters for help texts."""
+"""The methods by name: their specs (`MethodSpec`), `make_estimator`, and their parameters for
+help texts. Adding a method: a module that ends with `SPEC = MethodSpec(...)`, and its name in
+METHOD_MODULES (docs/architecture.md, "Adding an estimator method")."""
 from __future__ import annotations
 
+import dataclasses
+import importlib
 from dataclasses import dataclass
 
 from rigcore.riginfo import RigInfo
 
 from .base import Estimator
-from .demod import DemodEstimator, DemodParams
-from .quarter_turn import QuarterTurnEstimator, QuarterTurnParams
-from .kalman import KalmanEstimator, KalmanParams
-from .strapdown import StrapdownEstimator, StrapdownParams
 from .params import EstimatorParamError, ParamInfo, build_params, param_infos
+from .spec import MethodSpec
+
+_METHODS: dict[str, MethodSpec] = {}
+
+
+def register(spec: MethodSpec) -> None:
+    """Make a method known by its name (new, and with a chart style no other method has)."""
+    if not spec.name or spec.name in _METHODS:
+        raise ValueError(f"estimator method {spec.name!r}: empty or already registered")
+    if not dataclasses.is_dataclass(spec.params):
+        raise TypeError(f"estimator method {spec.name!r}: params must be a dataclass")
+    if any(s.style == spec.style for s in _METHODS.values()):
+        raise ValueError(f"estimator method {spec.name!r}: chart style {spec.style} already taken")
+    _METHODS[spec.name] = spec
+
+
+METHOD_MODULES = ("quarter_turn", "strapdown", "demod", "kalman")
+"""The method modules of this package, each ending with `SPEC = MethodSpec(...)`, in the order
+of `method_names()`."""
+
+for _module in METHOD_MODULES:
+    register(importlib.import_module(f"{__package__}.{_module}").SPEC)
 
 
 @dataclass(frozen=True)
@@ -20,36 +42,17 @@ class MethodInfo:
     params: tuple[ParamInfo, ...]
 
 
-_METHODS = {
-    "quarter-turn": (QuarterTurnEstimator, QuarterTurnParams,
-                     "the paper's method: samples at the four quarter angles of each turn, half-differences, "
-                     "two discs averaged; one estimate per turn"),
-    "strapdown": (StrapdownEstimator, StrapdownParams,
-                  "the paper's baseline: accelerometers fixed along X, Y, Z read directly (feed the fixed "
-                  "accelerometers as the batch's accel columns)"),
-    "demod": (DemodEstimator, DemodParams,
-              "least-squares fit of cos, sin, 1 over a sliding window of whole turns, two discs fused"),
-    "kalman": (KalmanEstimator, KalmanParams,
-               "state-space filter over every sample: body acceleration and each disc's DC level as "
-               "random walks, Joseph-form updates"),
-}
+def method_specs() -> list[MethodSpec]:
+    """Every registered method, in registration order."""
+    return list(_METHODS.values())
 
 
 def method_names() -> list[str]:
     return list(_METHODS)
 
 
-def list_methods() -> list[MethodInfo]:
-    """Every method with its one-line summary and its parameters (name, type, default, help)."""
-    return [MethodInfo(name, summary, param_infos(pcls)) for name, (_, pcls, summary) in _METHODS.items()]
-
-
-def method_params(name: str) -> tuple[ParamInfo, ...]:
-    """The parameters of one method; EstimatorParamError for an unknown method."""
-    return param_infos(_entry(name)[1])
-
-
-def _entry(name: str):
+def method_spec(name: str) -> MethodSpec:
+    """The spec of one method; EstimatorParamError for an unknown method."""
     try:
         return _METHODS[name]
     except KeyError:
@@ -57,7 +60,21 @@ def _entry(name: str):
             f"unknown estimator {name!r} (known: {', '.join(_METHODS)})") from None
 
 
+def list_methods() -> list[MethodInfo]:
+    """Every method with its one-line summary and its parameters (name, type, default, help)."""
+    return [MethodInfo(s.name, s.summary, param_infos(s.params)) for s in _METHODS.values()]
+
+
+def method_params(name: str) -> tuple[ParamInfo, ...]:
+    """The parameters of one method; EstimatorParamError for an unknown method."""
+    return param_infos(method_spec(name).params)
+
+
+def make_params(name: str, **params):
+    """The typed parameter dataclass of method `name` (defaults for what `params` leaves out)."""
+    return build_params(name, method_spec(name).params, params)
+
+
 def make_estimator(name: str, rig: RigInfo, **params) -> Estimator:
     """A new estimator `name` for a rig; parameters as typed values or strings (from a command line)."""
-    cls, pcls, _ = _entry(name)
-    return cls(rig, build_params(name, pcls, params))
+    return method_spec(name).estimator(rig, make_params(name, **params))

@@ -16,6 +16,7 @@ from .base import Estimator
 from .estimates import Estimates
 from .flags import Invalid
 from .params import param
+from .spec import ChartStyle, Inputs, MethodSpec, Timing
 
 _SAT = np.uint32(Invalid.SATURATED)
 _GAP = np.uint32(Invalid.GAP)
@@ -103,3 +104,20 @@ class StrapdownEstimator(Estimator):
         accel = np.where(reason[:, None] != 0, np.nan, accel)
         m = len(t)
         return Estimates(t, accel, np.full((m, 3), np.nan), reason == 0, reason.astype(np.uint32))
+
+
+def _span_s(params: StrapdownParams, timing: Timing) -> float:
+    return timing.sample_period_s if params.rate_hz is None else 1.0 / params.rate_hz
+
+
+def _response(params: StrapdownParams, f_hz: float, timing: Timing) -> complex:
+    """The means over 1/rate_hz: sinc(f / rate_hz); single samples have no band limit."""
+    return complex(1.0 if params.rate_hz is None else np.sinc(f_hz / params.rate_hz))
+
+
+SPEC = MethodSpec(
+    name="strapdown", estimator=StrapdownEstimator, params=StrapdownParams,
+    summary="the paper's baseline: accelerometers fixed along X, Y, Z read directly (feed the fixed "
+            "accelerometers as the batch's accel columns)",
+    style=ChartStyle("D", "tab:gray"), inputs=Inputs.FIXED,
+    span_s=_span_s, response=_response)

@@ -1,5 +1,5 @@
 """Same input, same output whatever the chunking: random chunk sizes against one batch, every
-method, on simulated data with spin reversals, quarter-turn sampling and lost samples."""
+registered method, on simulated data with spin reversals, quarter-turn sampling and lost samples."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,10 +7,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from estimator import Inputs, method_specs
 from estimator_support import fixed_batch, run, run_chunked, simulate, simulate_modified
 from rigcore.batch import SampleBatch
 
 FIELDS = ("t_s", "accel_m_s2", "omega_rad_s", "dc_m_s2")
+BASE_PARAMS = {"demod": {"window_turns": 3, "calibration_s": 0.5}}
+"""Parameters of a method's base case (lost samples and spin reversals) other than its defaults."""
 
 
 def _with_gaps(batch: SampleBatch) -> SampleBatch:
@@ -31,16 +34,14 @@ def _inputs():
     rig_s, block_s = simulate_modified("white-noise-4k", 5.0, rig={"start_from_rest": True,
                                                                    "disc_rates_rad_s": (100.0, -100.0, 12.0)},
                                        discs={"spin_up_tau_s": 1.0})
-    return {
-        "demod": (rig, gappy, {"window_turns": 3, "calibration_s": 0.5}),
-        "demod-2w": (rig, gappy, {"harmonics_2w": True, "trend": False, "rate_hz": 333.0}),
-        "demod-quarter": (rig_q, block_q.samples, {"window_turns": 2}),
-        "kalman": (rig, gappy, {}),
-        "quarter-turn": (rig, gappy, {}),
-        "quarter-turn-quarter": (rig_q, block_q.samples, {"calibration_s": 1.0}),
-        "quarter-turn-stopped": (rig_s, block_s.samples, {"stopped_interval_s": 0.05}),
-        "strapdown": (rig, fixed_batch(block), {}),
-        "strapdown-avg": (rig, _with_gaps(fixed_batch(block)), {"rate_hz": 37.0}),
+    base = {s.name: (s.name, rig, gappy if s.inputs is Inputs.DISCS else fixed_batch(block),
+                     BASE_PARAMS.get(s.name, {})) for s in method_specs()}
+    return base | {
+        "demod-2w": ("demod", rig, gappy, {"harmonics_2w": True, "trend": False, "rate_hz": 333.0}),
+        "demod-quarter": ("demod", rig_q, block_q.samples, {"window_turns": 2}),
+        "quarter-turn-quarter": ("quarter-turn", rig_q, block_q.samples, {"calibration_s": 1.0}),
+        "quarter-turn-stopped": ("quarter-turn", rig_s, block_s.samples, {"stopped_interval_s": 0.05}),
+        "strapdown-avg": ("strapdown", rig, _with_gaps(fixed_batch(block)), {"rate_hz": 37.0}),
     }
 
 
@@ -50,13 +51,9 @@ ONE_SHOT = {}
 
 def _one_shot(case):
     if case not in ONE_SHOT:
-        rig, batch, params = INPUTS[case]
-        ONE_SHOT[case] = run(_method(case), rig, batch, **params)
+        method, rig, batch, params = INPUTS[case]
+        ONE_SHOT[case] = run(method, rig, batch, **params)
     return ONE_SHOT[case]
-
-
-def _method(case: str) -> str:
-    return "quarter-turn" if case.startswith("quarter-turn") else case.split("-")[0]
 
 
 def _check_same(ref, got):
@@ -74,15 +71,15 @@ def _check_same(ref, got):
                       min_size=1, max_size=30))
 def test_output_does_not_depend_on_chunking(case, sizes):
     """Chunks of the drawn sizes (boundaries anywhere), then the rest in chunks of 4096 rows."""
-    rig, batch, params = INPUTS[case]
-    _check_same(_one_shot(case), run_chunked(_method(case), rig, batch, sizes, rest=4096, **params))
+    method, rig, batch, params = INPUTS[case]
+    _check_same(_one_shot(case), run_chunked(method, rig, batch, sizes, rest=4096, **params))
 
 
 @pytest.mark.parametrize("case", list(INPUTS))
 def test_one_to_three_rows_at_a_time(case):
-    rig, batch, params = INPUTS[case]
+    method, rig, batch, params = INPUTS[case]
     part = batch.slice(0, 6000 if rig.odr_hz else len(batch))
-    _check_same(run(_method(case), rig, part, **params), run_chunked(_method(case), rig, part, [1, 2, 3], **params))
+    _check_same(run(method, rig, part, **params), run_chunked(method, rig, part, [1, 2, 3], **params))
 
 
 def test_the_inputs_exercise_what_they_should():

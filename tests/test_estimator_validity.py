@@ -4,14 +4,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator import Invalid
+from estimator import Inputs, Invalid, method_specs
 from estimator_support import run, simulate, simulate_modified, truth_at
 from rigcore.batch import SampleBatch
 
-METHODS = ["quarter-turn", "demod", "kalman"]
+METHODS = [s.name for s in method_specs() if s.inputs is Inputs.DISCS]
+"""Every registered method that reads the discs."""
 TOLERANCE = {"demod": 0.01, "kalman": 0.03, "quarter-turn": 0.15}
-"""Largest error at noise 1e-4 (m/s^2)^2; quarter-turn on 4 kHz data picks samples up to half a
-sample step (0.0125 rad) off the quarter angles, so gravity leaks in up to 9.8 * 0.0125."""
+"""Largest error at noise 1e-4 (m/s^2)^2 (DEFAULT_TOLERANCE for a method not named); quarter-turn
+on 4 kHz data picks samples up to half a sample step (0.0125 rad) off the quarter angles, so
+gravity leaks in up to 9.8 * 0.0125."""
+DEFAULT_TOLERANCE = 0.03
+
+
+def _tolerance(method: str) -> float:
+    return TOLERANCE.get(method, DEFAULT_TOLERANCE)
 
 
 def _accel_errors(est, block):
@@ -57,7 +64,7 @@ def test_saturated_readings_are_flagged_and_the_other_disc_carries_the_axis(meth
     sat = (est.reason & Invalid.SATURATED) != 0
     assert np.all((est.t_s[sat] > 1.7) & (est.t_s[sat] < 3.3))
     err = _accel_errors(est, block)
-    assert est.valid.mean() > 0.9 and np.nanmax(np.abs(err[est.t_s > 1.0])) < TOLERANCE[method]
+    assert est.valid.mean() > 0.9 and np.nanmax(np.abs(err[est.t_s > 1.0])) < _tolerance(method)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -68,7 +75,7 @@ def test_a_stopped_disc_is_flagged_and_its_axes_come_from_the_other_discs(method
     late = est.t_s > 1.0
     assert (est.reason[late] & Invalid.DISC_STOPPED).all()
     err = _accel_errors(est, block)[late]
-    assert est.valid[late].all() and np.abs(err).max() < TOLERANCE[method]
+    assert est.valid[late].all() and np.abs(err).max() < _tolerance(method)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -83,7 +90,7 @@ def test_spin_up_is_not_at_speed(method):
     late = est.t_s > 4.0
     assert est.valid[late].all()
     err = _accel_errors(est, block)
-    assert np.nanmax(np.abs(err[est.valid])) < TOLERANCE[method]
+    assert np.nanmax(np.abs(err[est.valid])) < _tolerance(method)
 
 
 def test_reversal_transients_are_flagged():

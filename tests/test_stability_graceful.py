@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator import Invalid
+from estimator import Inputs, Invalid, method_spec
 from bench.conditions import FULL_SCALE_M_S2, conditions
 from bench.configs import config
 from bench.metrics import rms, scored
@@ -21,12 +21,18 @@ from bench.scenes import build_scene, simulate
 from bench.stability import SWEEP_METHODS
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
-DISC_METHODS = ["quarter-turn", "demod", "kalman"]
+DISC_METHODS = [m for m in SWEEP_METHODS if method_spec(m).inputs is Inputs.DISCS]
+"""Every registered method that reads the discs."""
 CONDITION = {c.name: c for c in conditions()}
 ONSET = 0.98 - STANDARD_GRAVITY_M_S2 / FULL_SCALE_M_S2
 FLOOR = {"quarter-turn": 0.06, "demod": 0.005, "kalman": 0.02}
 """Generous bounds on each method's error at the base scene's noise (sigma^2 = 0.01): sigma/2 for
-quarter-turn, about sigma/sqrt(N) for demod, kalman's default bandwidth in between."""
+quarter-turn (and any method not named), about sigma/sqrt(N) for demod, kalman's default
+bandwidth in between."""
+
+
+def _floor(method: str) -> float:
+    return FLOOR.get(method, FLOOR["quarter-turn"])
 
 
 def _run(method: str, cond: str, value, duration_s: float = 3.0):
@@ -42,7 +48,7 @@ def test_below_the_saturation_margin_every_estimate_is_valid(method):
     run, est, late = _run(method, "saturation", ONSET - 0.03)
     assert not np.any(est.reason & Invalid.SATURATED)
     err, valid = scored(est, run)
-    assert valid == 1.0 and rms(err) < FLOOR[method]
+    assert valid == 1.0 and rms(err) < _floor(method)
 
 
 @pytest.mark.parametrize("method", ["quarter-turn", "demod"])
@@ -91,7 +97,7 @@ def test_two_discs_stopped_leave_only_the_axis_they_alone_see_unobservable(metho
     seen = [a for a in range(3) if a != spinning]
     assert np.isfinite(est.accel_m_s2[late][:, seen]).all()
     err = est.accel_m_s2[late][:, seen] - run.truth_accel_m_s2(est.t_s[late])[:, seen]
-    assert rms(err) < 2 * FLOOR[method]
+    assert rms(err) < 2 * _floor(method)
 
 
 @pytest.mark.parametrize("method", ["demod", "kalman"])
@@ -128,7 +134,7 @@ def test_a_slow_disc_is_used_above_min_rate_and_stopped_below_it(method):
     run, slow, late = _run(method, "disc_z_rate", 8.0)
     assert (slow.reason[late & (slow.t_s > 2.0)] & Invalid.DISC_STOPPED).all()
     err, valid = scored(slow, run)
-    assert valid > 0.95 and rms(err) < 1.5 * FLOOR[method]
+    assert valid > 0.95 and rms(err) < 1.5 * _floor(method)
 
 
 @pytest.mark.parametrize("cond, flagged_at", [("drops", 0.1), ("hidden_drops", 0.3)])

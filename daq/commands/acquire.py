@@ -24,13 +24,16 @@ def _check_methods(methods: tuple[str, ...], params: dict) -> None:
         if params:
             raise SessionError("--param: estimator parameters need a --method")
         return
-    from estimator import method_names, method_params
+    from estimator import Inputs, method_names, method_params, method_spec
 
     for m in methods:
         if m not in method_names():
             raise SessionError(f"--method {m!r}: unknown estimator (known: {', '.join(method_names())})")
-        if m == "strapdown":
-            raise SessionError("--method strapdown: needs fixed accelerometers, which a rig does not have")
+        spec = method_spec(m)
+        if spec.inputs is not Inputs.DISCS:
+            raise SessionError(f"--method {m}: needs {spec.inputs.value}, which a rig does not have")
+        if not spec.causal:
+            raise SessionError(f"--method {m}: needs the whole record, so it cannot run live (use rig reprocess)")
     known = {p.name for m in methods for p in method_params(m)}
     for name in params:
         if name not in known:

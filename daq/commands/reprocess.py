@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
-from estimator import make_estimator, method_names, method_params
+from estimator import Inputs, make_estimator, method_names, method_params, method_spec
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
@@ -50,6 +50,14 @@ def _params(args: argparse.Namespace) -> dict:
     return params
 
 
+SOURCES = {Inputs.DISCS: "samples", Inputs.FIXED: "reference"}
+"""The log's accelerometer columns (`LogReader.iter_batches(accel_from=...)`) for each kind of input."""
+
+
+def _source(method: str) -> str:
+    return SOURCES[method_spec(method).inputs]
+
+
 def _for_method(method: str, params: dict) -> dict:
     """The parameters that `method` has (one option may serve several methods)."""
     names = {p.name for p in method_params(method)}
@@ -78,7 +86,7 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                    overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
     """Stream `src` through each method into `dst`; returns estimates written per method. With
     `calibration` (a calibration file of the log's rig), the samples the estimators see are
-    calibrated (not the strapdown reference, which has no discs)."""
+    calibrated (not the fixed accelerometers of the reference, which have no discs)."""
     counts = {m: 0 for m in methods}
     with LogReader(src) as log:
         rig = log.rig_info
@@ -86,12 +94,12 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
         cal = load_for_rig(calibration, rig) if calibration is not None else None
         est_rig = calibrated_rig_info(rig, cal) if cal is not None else rig
-        estimators = {m: make_estimator(m, rig if m == "strapdown" else est_rig, **_for_method(m, params))
+        estimators = {m: make_estimator(m, est_rig if _source(m) == "samples" else rig, **_for_method(m, params))
                       for m in methods}
         attrs = {"input": str(src), "methods": methods, "parameters": params, "rig": rig.to_dict()}
         if cal is not None:
             attrs["calibration"] = calibration_json(cal)
-        sources = {"reference" if m == "strapdown" else "samples" for m in methods}
+        sources = {_source(m) for m in methods}
         streams = {src_name: log.iter_batches(CHUNK_ROWS, accel_from=src_name) for src_name in sources}
         if cal is not None and "samples" in streams:
             streams["samples"] = (apply_calibration(b, cal) for b in streams["samples"])
@@ -101,7 +109,7 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
             for chunk in zip(*streams.values()):
                 batches = dict(zip(streams, chunk))
                 for method, est in estimators.items():
-                    e = est.update(batches["reference" if method == "strapdown" else "samples"])
+                    e = est.update(batches[_source(method)])
                     out.append(method, e)
                     counts[method] += len(e.t_s)
                 bar.update(len(chunk[0]))
