@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .conditions import BASE_NOISE_VAR, DISC_HZ, FULL_SCALE_M_S2, RADIUS_M, Condition, conditions
-from .physics import expectation
+from .physics import expectation, sweep_timing
 from .stability import AVAILABLE, FAIL_FACTOR, SWEEP_METHODS, Boundary, Point
 
 
@@ -18,13 +18,11 @@ def _v(x, unit: str = "") -> str:
 
 
 def _span_samples(method: str) -> float:
-    cfg, sampling = SWEEP_METHODS[method]
-    per_turn = 4.0 if sampling == "quarter-turn" else 4000.0 * 2 * math.pi / 100.0
-    if method == "demod":
-        return cfg.param_dict.get("window_turns", 4) * per_turn
-    if method == "strapdown":
-        return 4000.0 / cfg.param_dict["rate_hz"]
-    return per_turn
+    """Samples per disc behind one estimate in the sweep (a turn's for a method without a window)."""
+    cfg, _ = SWEEP_METHODS[method]
+    timing = sweep_timing(method)
+    span = cfg.spec.span_s(cfg.typed_params(), timing)
+    return (timing.turn_s if span is None else span) / timing.sample_period_s
 
 
 def _fails(b: Boundary, unit: str) -> str:
@@ -154,7 +152,7 @@ def stability_markdown(points: list[Point], bounds: list[Boundary], delays: dict
         f"- **floor**: the method's error at the benign value; **fails**: the first swept value whose error "
         f"exceeds {FAIL_FACTOR:g} x the floor (RMS over the three axes of the valid estimates that refer to "
         "t >= 1 s, against the true specific force);",
-        "- **predicted**: the value where the first-order error model of `estimator/bench/physics.py` adds "
+        "- **predicted**: the value where the first-order error model of `bench/physics.py` adds "
         f"sqrt({FAIL_FACTOR:g}^2 - 1) x floor in quadrature ('-': no boundary expected, or no closed form);",
         f"- **flagged from**: the first value where fewer than {AVAILABLE:.0%} of the estimates are valid: the "
         "method says it cannot estimate (the reasons are in the charts' data);",
