@@ -13,6 +13,14 @@ class Estimator(abc.ABC):
 
     name: str
     params: object
+    notices: list[str]
+    """One-line messages for the user about the whole run (e.g. why there is no rate); the
+    command line prints each once after `finish()`."""
+
+    def __new__(cls, *args, **kwargs):
+        obj = super().__new__(cls)
+        obj.notices = []
+        return obj
 
     @abc.abstractmethod
     def update(self, batch: SampleBatch) -> Estimates:

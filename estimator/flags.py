@@ -32,6 +32,10 @@ class Invalid(enum.IntFlag):
     NO_TURN = 1024
     """quarter-turn: a disc that is turning (slower than the others) completed no turn near this
     estimate's time; its axes come from the other discs."""
+    INCONSISTENT = 2048
+    """State-space methods: the readings near this estimate do not fit the model (their normalised
+    innovations are far above the record's typical level): a step faster than the motion model,
+    an encoder slip, a reading the physics cannot explain."""
 
 
 DISC_FLAGS = (Invalid.GAP | Invalid.SATURATED | Invalid.TOO_FEW_SAMPLES | Invalid.NOT_AT_SPEED

@@ -27,7 +27,7 @@ def register(spec: MethodSpec) -> None:
     _METHODS[spec.name] = spec
 
 
-METHOD_MODULES = ("quarter_turn", "strapdown", "demod", "kalman")
+METHOD_MODULES = ("quarter_turn", "strapdown", "demod", "kalman", "smoother")
 """The method modules of this package, each ending with `SPEC = MethodSpec(...)`, in the order
 of `method_names()`."""
 

@@ -1,0 +1,176 @@
+"""The model's numbers for one rig and tuning, and the passes over blocks that both state-space
+methods use: the noise estimate, the forward filter with its carried state, the RTS smoother
+and the maximum-likelihood tuning of the motion's process noise."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rigcore.constants import STANDARD_GRAVITY_M_S2
+from rigcore.riginfo import RigInfo
+
+from .blockstats import Blocks
+from .layout import NB, NX
+from .params import StateSpaceParams
+from .passes import backward_all, forward
+
+JERK_DEFAULT = 300.0
+"""Jerk density (m/s^3/sqrt(Hz)) of a filter not tuned on its record: maximum likelihood on
+flights and the real record gives 300-700 (docs/estimators.md)."""
+DRIFT_TIME_CONSTANT_S = 100.0
+BIAS_TIME_CONSTANT_S = 1000.0
+JERK_MIN, JERK_MAX = 1.0, 1e5
+"""The range the tuning searches."""
+REST_RATE_VAR = 1e-4
+"""Per-block variance of the at-rest Omega = 0 measurement ((0.01 rad/s)^2: about 0.001 rad/s
+over a second of blocks, well above the Earth's rate)."""
+REST_ACCEL_VAR = 1e-2
+INITIAL_STD = np.array([10.0] * 3 + [10.0] * 3 + [3.0] * 3 + [10.0] * 3 + [1.0] * 3 + [0.01] * 3)
+"""Prior standard deviation of f, fdot, Omega, alpha, b, bdot before the first block."""
+
+
+@dataclass
+class Model:
+    """The arrays the compiled passes take, for one rig, noise and tuning."""
+
+    radius: np.ndarray
+    centre: np.ndarray
+    var: np.ndarray
+    tau_v: np.ndarray
+    tau_d: np.ndarray
+    q_v: np.ndarray
+    q_d: np.ndarray
+    inv_tau_om: float
+    half_block_s: float
+    jerk: float
+    angular_jerk: float
+
+    @staticmethod
+    def build(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, jerk: float, angular_jerk: float) -> "Model":
+        tau_om = p.rate_time_constant_s
+        return Model(
+            radius=np.ascontiguousarray(rig.radius_m, np.float64),
+            centre=np.ascontiguousarray(rig.centre_m, np.float64).reshape(3, 3),
+            var=np.ascontiguousarray(var, np.float64),
+            tau_v=np.array([0.0] * 3 + [tau_om] * 3 + [BIAS_TIME_CONSTANT_S] * 3),
+            tau_d=np.array([0.0] * 3 + [tau_om] * 3 + [DRIFT_TIME_CONSTANT_S] * 3),
+            q_v=np.array([0.0] * 6 + [p.bias_walk] * 3),
+            q_d=np.array([jerk] * 3 + [angular_jerk] * 3 + [p.drift_walk] * 3),
+            inv_tau_om=1.0 / tau_om, half_block_s=0.5 * p.block_s, jerk=jerk, angular_jerk=angular_jerk)
+
+    def initial(self) -> tuple[np.ndarray, np.ndarray]:
+        x = np.zeros(NX)
+        x[2] = STANDARD_GRAVITY_M_S2
+        return x, np.diag(INITIAL_STD ** 2)
+
+
+@dataclass
+class FilterState:
+    """What the forward filter carries from block to block."""
+
+    x: np.ndarray
+    p: np.ndarray
+    carry: np.ndarray
+
+    @staticmethod
+    def start(model: Model) -> "FilterState":
+        x, p = model.initial()
+        return FilterState(x, p, np.zeros(2))
+
+    def copy(self) -> "FilterState":
+        return FilterState(self.x.copy(), self.p.copy(), self.carry.copy())
+
+
+@dataclass
+class Filtered:
+    """The forward pass over K blocks: filtered states and covariances after each block, each
+    disc's normalised innovation (NaN where unused), the total log-likelihood."""
+
+    x: np.ndarray
+    p: np.ndarray
+    nis: np.ndarray
+    loglik: float
+
+
+def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterState) -> Filtered:
+    """Filter the blocks in order, continuing from `state` (updated in place)."""
+    k = len(blocks)
+    out_x, out_p = np.empty((k, NX)), np.empty((k, NX, NX))
+    nis, ll = np.empty((k, 3)), np.empty(k)
+    total = forward(blocks.t_s, blocks.gram, blocks.proj, blocks.syy, blocks.count, blocks.rate_rad_s,
+                    blocks.rate_dot_rad_s2, np.ascontiguousarray(rest, np.bool_), model.half_block_s, model.radius,
+                    model.centre, model.var, model.tau_v, model.tau_d, model.q_v, model.q_d, model.inv_tau_om,
+                    REST_RATE_VAR, REST_ACCEL_VAR, state.x, state.p, state.carry, out_x, False, out_x, out_p,
+                    nis, ll)
+    return Filtered(out_x, out_p, nis, float(total))
+
+
+def run_backward(model: Model, t_s: np.ndarray, x_f: np.ndarray, p_f: np.ndarray,
+                 x_last: np.ndarray | None = None, p_last: np.ndarray | None = None):
+    """RTS over blocks (x_s, P_s); the last block's smoothed state is its filtered one, or
+    x_last, p_last when given (a fixed-lag pass that ends inside the record)."""
+    x_s, p_s = np.empty_like(x_f), np.empty_like(p_f)
+    if len(t_s) == 0:
+        return x_s, p_s
+    x_s[-1] = x_f[-1] if x_last is None else x_last
+    p_s[-1] = p_f[-1] if p_last is None else p_last
+    backward_all(np.ascontiguousarray(t_s), x_f, p_f, model.tau_v, model.tau_d, model.q_v, model.q_d, x_s, p_s)
+    return x_s, p_s
+
+
+def noise_variance(blocks: Blocks) -> np.ndarray:
+    """(3,) each disc's white-noise variance per sample: the median over blocks of the residual
+    variance of an unconstrained fit of the block basis, with its effective degrees of freedom
+    (the basis is nearly degenerate over a short arc). NaN for a disc with too few samples."""
+    n = blocks.count
+    ok = n >= 2 * NB
+    out = np.full(3, np.nan)
+    for d in range(3):
+        sel = ok[:, d]
+        if not sel.any():
+            continue
+        g = blocks.gram[sel, d]
+        v = blocks.proj[sel, d]
+        lam, vec = np.linalg.eigh(g)
+        eps = 1e-10 * lam[:, -1:]
+        coef = np.einsum("kij,ki->kj", vec, v)  # projections on the eigenvectors
+        fitted = np.sum(coef * coef / np.maximum(lam, eps) * (lam > eps), axis=1)
+        used = np.sum(lam > eps, axis=1)
+        resid = (blocks.syy[sel, d] - fitted) / np.maximum(n[sel, d] - used, 1)
+        dof = float(np.median(n[sel, d] - used))
+        # the median of a chi-square of dof degrees, over dof, is about (1 - 2 / (9 dof))^3
+        out[d] = float(np.median(resid)) / (1.0 - 2.0 / (9.0 * dof)) ** 3
+    return out
+
+
+def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray) -> float:
+    """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
+    scalar search over its logarithm on the innovations' log-likelihood of the forward filter."""
+    from scipy.optimize import minimize_scalar  # imported here: only the offline tuning needs it
+
+    if len(blocks) < 10:
+        return JERK_DEFAULT
+
+    def cost(z):
+        model = Model.build(rig, p, var, math.exp(z), p.angular_jerk_density)
+        f = run_forward(model, blocks, rest, FilterState.start(model))
+        return -f.loglik if math.isfinite(f.loglik) else 1e300
+
+    res = minimize_scalar(cost, bounds=(math.log(JERK_MIN), math.log(JERK_MAX)), method="bounded",
+                          options={"xatol": 0.05, "maxiter": 30})
+    return math.exp(float(res.x))
+
+
+def busiest_span(t_s: np.ndarray, rest: np.ndarray, span_s: float) -> slice:
+    """The blocks of the stretch of about span_s seconds with the fewest at-rest blocks (the
+    motion the tuning should fit; a mostly still record has only a little of it)."""
+    k = len(t_s)
+    if k == 0 or t_s[-1] - t_s[0] <= span_s:
+        return slice(0, k)
+    moving = np.concatenate([[0], np.cumsum(~rest)])
+    ends = np.searchsorted(t_s, t_s + span_s)
+    ok = ends < k
+    best = int(np.argmax(np.where(ok, moving[np.minimum(ends, k)] - moving[:k], -1)))
+    return slice(best, int(ends[best]))

@@ -1,0 +1,117 @@
+"""From smoothed (or filtered) states at the block instants to `Estimates` at the output
+instants: cubic Hermite interpolation of each (value, derivative) pair, the posterior standard
+deviations, and the validity flags."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..estimates import Estimates
+from ..flags import Invalid, bit
+from .layout import B, BD, F, FD, OM, NX
+from .params import StateSpaceParams
+
+_VALUE = np.r_[F:F + 3, OM:OM + 3, B:B + 3]
+_DERIV = np.r_[FD:FD + 3, OM + 3:OM + 6, BD:BD + 3]
+
+
+def interpolate(t_b: np.ndarray, x: np.ndarray, p: np.ndarray, t: np.ndarray, inv_tau_om: float):
+    """(state (M, NX), standard deviation (M, NX), index k of the block at or before each t) at the
+    instants t from the states at the block instants t_b. Values follow a cubic Hermite curve
+    through the two neighbouring blocks' values and derivatives; past the last block (or before
+    the first) they are extrapolated along the derivative."""
+    k = np.clip(np.searchsorted(t_b, t, side="right") - 1, 0, len(t_b) - 1)
+    k1 = np.minimum(k + 1, len(t_b) - 1)
+    deriv = x[:, _DERIV].copy()
+    deriv[:, 3:6] -= inv_tau_om * x[:, OM:OM + 3]  # dOmega/dt = alpha - Omega / tau
+    out = np.empty((len(t), NX))
+    inside = k1 > k
+    span = np.where(inside, t_b[k1] - t_b[k], 1.0)
+    s = np.where(inside, (t - t_b[k]) / span, 0.0)[:, None]
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    sp = span[:, None]
+    herm = h00 * x[k][:, _VALUE] + h10 * sp * deriv[k] + h01 * x[k1][:, _VALUE] + h11 * sp * deriv[k1]
+    extra = x[k][:, _VALUE] + (t - t_b[k])[:, None] * deriv[k]
+    out[:, _VALUE] = np.where(inside[:, None], herm, extra)
+    lin = (1.0 - s) * x[k][:, _DERIV] + s * x[k1][:, _DERIV]
+    out[:, _DERIV] = np.where(inside[:, None], lin, x[k][:, _DERIV])
+    sd = np.sqrt(np.maximum(np.diagonal(p, axis1=1, axis2=2), 0.0))
+    std = np.where(inside[:, None], (1.0 - s) * sd[k] + s * sd[k1], sd[k])
+    return out, std, k
+
+
+def consistency_ratio(nis: np.ndarray, count: np.ndarray, t_b: np.ndarray, t: np.ndarray,
+                      window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ratio, samples): the summed normalised innovations over the summed sample count of the
+    blocks within window_s / 2 of each instant t (1 on average where the model fits)."""
+    v = np.nan_to_num(nis).sum(axis=1)
+    n = np.where(np.isfinite(nis), count, 0).sum(axis=1).astype(float)
+    cv, cn = np.concatenate([[0.0], np.cumsum(v)]), np.concatenate([[0.0], np.cumsum(n)])
+    lo = np.searchsorted(t_b, t - 0.5 * window_s, side="left")
+    hi = np.searchsorted(t_b, t + 0.5 * window_s, side="right")
+    ns = cn[hi] - cn[lo]
+    return np.where(ns > 0, (cv[hi] - cv[lo]) / np.maximum(ns, 1.0), np.nan), ns
+
+
+def inconsistent(ratio: np.ndarray, samples: np.ndarray, baseline: np.ndarray, factor: float) -> np.ndarray:
+    """Where the ratio exceeds factor x its typical level around that time (baseline) and the
+    chi-square bound: a misfit that stands out from how well the model fits the motion nearby."""
+    bound = np.maximum(factor * baseline, 1.0 + 5.0 * np.sqrt(2.0 / np.maximum(samples, 1.0)))
+    return np.isfinite(ratio) & (ratio > bound)
+
+
+def local_level(ratio: np.ndarray, half_width: int) -> np.ndarray:
+    """The median of the ratio over +-half_width values (its typical level around each instant)."""
+    from scipy.ndimage import median_filter  # imported here: slow to import, needed only here
+
+    fill = np.nanmedian(ratio) if np.isfinite(ratio).any() else 1.0
+    return median_filter(np.where(np.isfinite(ratio), ratio, fill), size=2 * half_width + 1, mode="nearest")
+
+
+def dc_levels(xt: np.ndarray, rate_rad_s: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """(M, 3) each disc's DC reading: bias - r (w + O_k)^2 - r (O_p^2 + O_q^2) / 2."""
+    om = xt[:, OM:OM + 3]
+    out = np.empty((len(xt), 3))
+    for d in range(3):
+        p, q = (d + 1) % 3, (d + 2) % 3
+        out[:, d] = (xt[:, B + d] - radius[d] * (rate_rad_s[:, d] + om[:, d]) ** 2
+                     - 0.5 * radius[d] * (om[:, p] ** 2 + om[:, q] ** 2))
+    return out
+
+
+def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray, t_b: np.ndarray,
+                   gap_before: np.ndarray, saturated: np.ndarray, count: np.ndarray, rate_rad_s: np.ndarray,
+                   rate_dot_rad_s2: np.ndarray, radius: np.ndarray,
+                   bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float) -> Estimates:
+    """Estimates with their flags: NaN acceleration on an axis whose standard deviation is above
+    the limit (NOT_CONVERGED), and on every axis in a gap (GAP) or where the model does not fit
+    (INCONSISTENT); NaN rate where the rate is not known to within its limit (UNCALIBRATED).
+    DISC_STOPPED (a disc slower than min_rate_rad_s) and NOT_AT_SPEED (a disc's rate changing by
+    more than rate_tolerance over a turn) only inform: the model holds at any disc rate and uses
+    those readings too, and the posterior says what that leaves known."""
+    m = len(t)
+    reason = np.zeros(m, np.uint32)
+    k1 = np.minimum(k + 1, len(t_b) - 1)
+    in_gap = (k1 > k) & gap_before[k1] & (t_b[k1] - t_b[k] > params.block_s + gap_s)
+    reason[in_gap] |= bit(Invalid.GAP)
+    reason[(saturated[k] > 0).any(axis=1) | (saturated[k1] > 0).any(axis=1)] |= bit(Invalid.SATURATED)
+    axis_unknown = std[:, F:F + 3] > params.max_accel_std_m_s2  # e.g. seen only by stopped discs
+    reason[axis_unknown.any(axis=1)] |= bit(Invalid.NOT_CONVERGED)
+    reason[bad_fit] |= bit(Invalid.INCONSISTENT)
+    w = np.abs(rate_rad_s[k])
+    stopped = (w < params.min_rate_rad_s).any(axis=1)
+    reason[stopped] |= bit(Invalid.DISC_STOPPED)
+    # changing by more than rate_tolerance over a turn (spin-up, reversal)
+    changing = np.abs(rate_dot_rad_s2[k]) * 2.0 * np.pi > params.rate_tolerance * w * w
+    reason[changing.any(axis=1) & ~stopped] |= bit(Invalid.NOT_AT_SPEED)
+    accel = xt[:, F:F + 3].copy()
+    accel[axis_unknown] = np.nan
+    accel_bad = in_gap | bad_fit | axis_unknown.all(axis=1)
+    accel[accel_bad] = np.nan
+    omega = xt[:, OM:OM + 3].copy()
+    rate_unknown = std[:, OM:OM + 3] > params.max_rate_std_rad_s
+    reason[rate_unknown.any(axis=1) & ~accel_bad] |= bit(Invalid.UNCALIBRATED)
+    omega[rate_unknown | accel_bad[:, None]] = np.nan
+    dc = dc_levels(xt, rate_rad_s[k], radius)
+    dc[accel_bad] = np.nan
+    dc[(count[k] == 0) | (count[k1] == 0)] = np.nan  # a disc without readings there has no DC level
+    return Estimates(t.copy(), accel, omega, np.isfinite(accel).all(axis=1), reason, dc)

@@ -1,0 +1,138 @@
+"""The compiled passes over blocks: the forward filter (recording the filtered state and its
+covariance after each block) and one backward Rauch-Tung-Striebel step."""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .layout import NB, NX
+from .model import measurement, predict, update_disc, update_zero
+
+
+@numba.njit(cache=True)
+def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
+            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, out_x, out_p, out_nis, out_ll):
+    """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
+    out_x[k], out_p[k] hold the filtered state and covariance, out_nis[k, d] disc d's normalised
+    innovation (NaN if unused), out_ll[k] the block's log-likelihood. Returns the total."""
+    m = np.empty((NX, NX))
+    beta = np.empty(NB)
+    jac = np.empty((NB, NX))
+    wu = np.empty((NX, NB))
+    ws = np.empty((NB, NB))
+    wa = np.empty((NB, NB))
+    wz = np.empty((NB, 1 + NX))
+    total = 0.0
+    for k in range(t.shape[0]):
+        if carry[0] != 0.0:
+            dt = t[k] - carry[1]
+            if dt > 0.0:
+                predict(x, p, dt, tau_v, tau_d, q_v, q_d, m)
+        carry[0] = 1.0
+        carry[1] = t[k]
+        ll = 0.0
+        for d in range(3):
+            out_nis[k, d] = np.nan
+            if count[k, d] == 0:
+                continue
+            xl = x_lin[k] if use_lin else x
+            measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, beta, jac)
+            nis, l = update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d], beta, jac,
+                                 xl, use_lin, wu, ws, wa, wz)
+            out_nis[k, d] = nis
+            ll += l
+        if rest[k]:
+            update_zero(x, p, 6, 9, var_rest_rate)
+            update_zero(x, p, 9, 12, var_rest_accel)
+        for a in range(NX):
+            out_x[k, a] = x[a]
+            for b in range(NX):
+                out_p[k, a, b] = p[a, b]
+        out_ll[k] = ll
+        total += ll
+    return total
+
+
+@numba.njit(cache=True)
+def _cholesky(a):
+    """Lower Cholesky factor of a (in place); False if a is not positive definite."""
+    n = a.shape[0]
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not (s > 0.0):
+            return False
+        s = math.sqrt(s)
+        a[j, j] = s
+        for i in range(j + 1, n):
+            v = a[i, j]
+            for k in range(j):
+                v -= a[i, k] * a[j, k]
+            a[i, j] = v / s
+        for i in range(j):
+            a[i, j] = 0.0
+    return True
+
+
+@numba.njit(cache=True)
+def backward(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s):
+    """One RTS step: the smoothed state of a block (x_s, p_s) from its filtered state and the
+    smoothed state of the next block, dt later."""
+    n = NX
+    xp = x_f.copy()
+    pp = p_f.copy()
+    m = np.empty((n, n))
+    predict(xp, pp, dt, tau_v, tau_d, q_v, q_d, m)  # m = Phi P_f
+    ch = pp.copy()
+    jitter = 0.0
+    while not _cholesky(ch):
+        jitter = 1e-12 * max(1.0, np.trace(pp) / n) if jitter == 0.0 else jitter * 100.0
+        ch = pp.copy()
+        for i in range(n):
+            ch[i, i] += jitter
+    # C' = P_p^-1 (Phi P_f): solve with the factor, column by column
+    ct = m.copy()
+    for col in range(n):
+        for i in range(n):
+            s = ct[i, col]
+            for k in range(i):
+                s -= ch[i, k] * ct[k, col]
+            ct[i, col] = s / ch[i, i]
+        for i in range(n - 1, -1, -1):
+            s = ct[i, col]
+            for k in range(i + 1, n):
+                s -= ch[k, i] * ct[k, col]
+            ct[i, col] = s / ch[i, i]
+    dx = x_s_next - xp
+    for a in range(n):
+        s = 0.0
+        for b in range(n):
+            s += ct[b, a] * dx[b]
+        x_s[a] = x_f[a] + s
+    dp = p_s_next - pp
+    tmp = np.empty((n, n))  # C dp
+    for a in range(n):
+        for b in range(n):
+            s = 0.0
+            for k in range(n):
+                s += ct[k, a] * dp[k, b]
+            tmp[a, b] = s
+    for a in range(n):
+        for b in range(a, n):
+            s = 0.0
+            for k in range(n):
+                s += tmp[a, k] * ct[k, b]
+            v = p_f[a, b] + s
+            p_s[a, b] = v
+            p_s[b, a] = v
+
+
+@numba.njit(cache=True)
+def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
+    """RTS over blocks 0..K-1: x_s, p_s start from the last block's filtered (or given) values at
+    index K-1 and are filled down to 0."""
+    for k in range(t.shape[0] - 2, -1, -1):
+        backward(t[k + 1] - t[k], x_f[k], p_f[k], x_s[k + 1], p_s[k + 1], tau_v, tau_d, q_v, q_d, x_s[k], p_s[k])
