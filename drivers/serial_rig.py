@@ -4,7 +4,7 @@ from __future__ import annotations
 import serial
 
 from drivers.base import Rig
-from wire import DELIMITER, Frame, FrameDecoder, Message, encode
+from wire import COBS_CRC, ByteFraming, Frame, Message
 from rigcore.errors import LinkError
 
 READ_TIMEOUT_S = 0.05
@@ -17,16 +17,18 @@ def one_line(exc: BaseException) -> str:
 
 
 class SerialRig(Rig):
-    """The protocol's COBS frames over a pyserial port (`serial.serial_for_url`).
+    """The protocol's frames (`framing`, by default COBS_CRC) over a pyserial port
+    (`serial.serial_for_url`).
 
     Ports are opened exclusively; the baud rate matters only for real UARTs. The reader thread
     reads whatever is waiting (`read(in_waiting or 1)`, gathering up to 64 KiB while more is
     waiting); for URL ports (sockets), whose `in_waiting` only says whether anything is there,
     it waits for one byte and then takes what has arrived, up to 64 KiB."""
 
-    def __init__(self, url: str, *, baudrate: int = 2_000_000, **rig_kwargs) -> None:
+    def __init__(self, url: str, *, baudrate: int = 2_000_000, framing: ByteFraming = COBS_CRC, **rig_kwargs) -> None:
         super().__init__(url, **rig_kwargs)
-        self._decoder = FrameDecoder()
+        self._framing = framing
+        self._decoder = framing.decoder()
         self._chunked = "://" in url
         try:
             self._port = serial.serial_for_url(
@@ -36,7 +38,7 @@ class SerialRig(Rig):
             raise LinkError(f"{url}: cannot open: {one_line(exc)}") from None
         try:
             self._port.reset_input_buffer()
-            self._port.write(DELIMITER)  # ends any partial frame in the rig's decoder
+            self._port.write(framing.resync)  # ends any partial frame in the rig's decoder
         except (serial.SerialException, OSError) as exc:
             self._port.close()
             raise LinkError(f"{url}: cannot use the port: {one_line(exc)}") from None
@@ -44,7 +46,7 @@ class SerialRig(Rig):
 
     def _send(self, msg: Message, seq: int) -> None:
         try:
-            self._port.write(encode(msg, seq))
+            self._port.write(self._framing.encode(msg, seq))
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             raise LinkError(f"{self.name}: write failed: {one_line(exc)}") from None
 
@@ -79,14 +81,4 @@ class SerialRig(Rig):
         self._port.close()
 
     def _link_counters(self) -> dict[str, int]:
-        d = self._decoder
-        return {
-            "frames_ok": d.frames_ok,
-            "bytes_in": d.bytes_in,
-            "cobs_errors": d.cobs_errors,
-            "crc_errors": d.crc_errors,
-            "short_frames": d.short_frames,
-            "unknown_types": d.unknown_types,
-            "bad_payloads": d.bad_payloads,
-            "oversize_frames": d.oversize_frames,
-        }
+        return self._decoder.counters()

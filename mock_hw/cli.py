@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 
 from rigcore.errors import UserError
+from wire.links import DEFAULT_LINK, LINK_KINDS, LinkKind, link_kind
 
 from .emulator import EmulatorConfig
 from .faults import FaultConfig
@@ -28,6 +29,10 @@ OPTION_OF_KEY = {
     "reboot_to": "--reboot-to", "disconnect_at_s": "--disconnect-at", "seed": "--fault-seed",
 }
 """FaultConfig key -> the option that sets it (the scene's [faults] table uses the keys)."""
+SERVED = [k for k in LINK_KINDS if k.option is not None]
+"""The link kinds `rig mock` offers, one option each."""
+PTY_OPTIONS = [k.option for k in SERVED if k.pty]
+"""The options whose pty `--link` may name."""
 
 
 def _probability(text: str) -> float:
@@ -54,15 +59,14 @@ def _positive(text: str) -> float:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, required=True, metavar="S.toml", help="scene TOML file")
     link = p.add_mutually_exclusive_group()
-    link.add_argument("--pty", dest="transport", action="store_const", const="pty",
-                      help="serial protocol on a pseudo-terminal (default); prints its path")
-    link.add_argument("--tcp", metavar="HOST:PORT", nargs="?", const="127.0.0.1:0",
-                      help="serial protocol on a TCP port (default 127.0.0.1:0, a free port); "
-                           "prints the socket:// URL")
-    link.add_argument("--slcan-pty", dest="transport", action="store_const", const="slcan-pty",
-                      help="CAN mapping through an emulated slcan adapter on a pty; prints its path")
+    for kind in SERVED:
+        if kind.address is None:
+            link.add_argument(kind.option, dest="transport", action="store_const", const=kind.name, help=kind.help)
+        else:
+            link.add_argument(kind.option, dest=_dest(kind), metavar=kind.address, help=kind.help,
+                              **({"nargs": "?", "const": kind.default_address} if kind.default_address else {}))
     p.add_argument("--link", type=Path, metavar="PATH",
-                   help="with --pty or --slcan-pty: a symlink PATH to the pty, kept pointing at the "
+                   help=f"with {' or '.join(PTY_OPTIONS)}: a symlink PATH to the pty, kept pointing at the "
                         "current one and removed on exit; PATH is printed instead of the pty")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--realtime", dest="fast", action="store_false",
@@ -90,7 +94,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--fault-seed", type=int, metavar="N", help="seed of the injected faults (default: the scene's seed)")
     f.add_argument("--fault-log", type=Path, metavar="PATH",
                    help="write the injected-fault counters, final state and event log as JSON on exit")
-    p.set_defaults(transport="pty", fast=False)
+    p.set_defaults(transport=DEFAULT_LINK, fast=False)
+
+
+def _dest(kind: LinkKind) -> str:
+    """The attribute that holds the address given to a kind's option."""
+    return kind.option.lstrip("-").replace("-", "_")
+
+
+def _link(args: argparse.Namespace) -> tuple[LinkKind, str | None]:
+    """The link kind asked for, and the address given with it."""
+    for kind in SERVED:
+        if kind.address is not None and getattr(args, _dest(kind)) is not None:
+            return kind, getattr(args, _dest(kind))
+    return link_kind(args.transport), None
 
 
 def _faults(scene_faults: FaultConfig, args: argparse.Namespace) -> FaultConfig:
@@ -138,15 +155,15 @@ def run(args: argparse.Namespace) -> int:
     scene = scene.with_overrides(duration_s=args.duration, seed=args.seed)
     config = EmulatorConfig(realtime=not args.fast, batch_s=args.batch_ms / 1000.0,
                             faults=_faults(scene_faults, args))
-    kind = "tcp" if args.tcp is not None else args.transport
+    kind, address = _link(args)
     if args.fault_log is not None and not args.fault_log.parent.is_dir():
         raise UserError(f"--fault-log: folder {args.fault_log.parent} does not exist")
-    if args.link is not None and kind == "tcp":
-        raise UserError("--link applies to --pty and --slcan-pty, not --tcp")
+    if args.link is not None and not kind.pty:
+        raise UserError(f"--link applies to {' and '.join(PTY_OPTIONS)}, not {kind.option}")
     link = PtyLink(args.link) if args.link is not None else None
     unbounded = args.duration is None and scene.motion.kind != "replay"  # a replay ends with its file
     announce = _announce if link is None else link.announce
-    emulator = make_emulator(scene, kind, args.tcp, config, unbounded=unbounded, on_new_url=announce)
+    emulator = make_emulator(scene, kind.name, address, config, unbounded=unbounded, on_new_url=announce)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -6,35 +6,30 @@ import threading
 from typing import Callable
 
 from mock_hw.model import Simulator
+from wire.links import LinkKind, link_kind, resolve
 
 from .emulator import Emulator, EmulatorConfig
 from .transports.base import Transport
-from .transports.pty import PtyTransport
-from .transports.slcan import SlcanPtyTransport
-from .transports.tcp import TcpTransport, parse_host_port
-from .transports.virtual import VirtualTransport
-from .wire import CanWire, SerialWire, Wire
-
-TRANSPORT_KINDS = ("pty", "tcp", "slcan-pty", "virtual")
+from .wire import Wire
 
 
-def make_transport(kind: str, address: str | None = None) -> tuple[Transport, Callable[[], Wire]]:
-    """The transport of `kind` and the wire it speaks. `address`: HOST:PORT for tcp (default
-    127.0.0.1:0, a free port), the channel name for virtual (required); unused otherwise."""
-    if kind == "pty":
-        return PtyTransport(), SerialWire
-    if kind == "tcp":
-        return TcpTransport(*parse_host_port(address or "127.0.0.1:0")), SerialWire
-    if kind == "slcan-pty":
-        return SlcanPtyTransport(), CanWire
-    if kind == "virtual":
-        if not address:
-            raise ValueError("the virtual transport needs a channel name")
-        return VirtualTransport(address), CanWire
-    raise ValueError(f"unknown transport {kind!r} (known: {', '.join(TRANSPORT_KINDS)})")
+def make_transport(kind: str | LinkKind, address: str | None = None) -> tuple[Transport, Callable[[], Wire]]:
+    """The transport of link kind `kind` (a `wire.links.LinkKind` or the name of one in
+    LINK_KINDS) and the wire it speaks. `address`: for a kind that takes one (tcp: HOST:PORT,
+    default 127.0.0.1:0, a free port; virtual: the channel name, required); unused otherwise."""
+    link = link_kind(kind) if isinstance(kind, str) else kind
+    server = resolve(link.server)
+    if link.address is None:
+        transport = server()
+    elif address or link.default_address:
+        transport = server(address or link.default_address)
+    else:
+        raise ValueError(f"the {link.name} transport needs an address ({link.address})")
+    wire = resolve(link.carrier.wire)
+    return transport, (lambda: wire(link.framing)) if link.framing is not None else wire
 
 
-def make_emulator(scene, kind: str, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
+def make_emulator(scene, kind: str | LinkKind, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
                   *, unbounded: bool = False, on_new_url: Callable[[str], None] = lambda url: None) -> Emulator:
     """A ready emulator of `scene` on a new transport of `kind` (see make_transport).
     `unbounded`: the model runs past the scene's duration (otherwise the stream ends there)."""

@@ -1,5 +1,5 @@
 """Between the firmware's messages and a link's units, through the one codec (`wire/`):
-COBS/CRC frames on byte links, the CAN mapping on CAN links. Outgoing frames pass the fault
+frames of the link's framing (COBS/CRC) on byte links, the CAN mapping on CAN links. Outgoing frames pass the fault
 injector here, after framing, so faults hit what really travels."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from abc import ABC, abstractmethod
 
 import can
 
-from wire import CanDecoder, Frame, FrameDecoder, Message, Samples, encode, encode_can
+from wire import COBS_CRC, ByteFraming, CanDecoder, Frame, Message, Samples, encode_can
 
 from .faults import FaultInjector
 
@@ -37,11 +37,12 @@ class Wire(ABC):
 
 
 class SerialWire(Wire):
-    """Byte links: one COBS/CRC frame per message."""
+    """Byte links: one frame of `framing` (by default COBS/CRC) per message."""
 
-    def __init__(self) -> None:
+    def __init__(self, framing: ByteFraming = COBS_CRC) -> None:
         super().__init__()
-        self.decoder = FrameDecoder()
+        self.framing = framing
+        self.decoder = framing.decoder()
 
     def decode(self, unit: bytes) -> list[Frame]:
         return self.decoder.feed(unit)
@@ -51,7 +52,7 @@ class SerialWire(Wire):
         return out
 
     def encode(self, msg: Message, faults: FaultInjector) -> list[bytes]:
-        frame = encode(msg, self._next_seq())
+        frame = self.framing.encode(msg, self._next_seq())
         if isinstance(msg, Samples):
             return faults.apply(frame, stream=True, rows=len(msg))
         return faults.apply(frame, stream=False)

@@ -1,5 +1,6 @@
 """Helpers for the emulator tests: a test scene, raw protocol clients (serial and CAN) that bypass
-the drivers, and `rig mock` as a subprocess synchronised on its first stdout line."""
+the drivers, `rig mock` as a subprocess synchronised on its first stdout line, and the emulator
+served on any link kind of `wire.links`."""
 from __future__ import annotations
 
 import json
@@ -8,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import can
@@ -15,8 +17,11 @@ import numpy as np
 import serial
 import tomli_w
 
-from wire import CanDecoder, Frame, FrameDecoder, Heartbeat, Message, Samples, State, Status, encode, encode_can
+from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import Simulator, load_scene
+from mock_hw.serve import EmulatorThread, make_emulator
+from wire import CanDecoder, Frame, FrameDecoder, Heartbeat, Message, Samples, State, Status, encode, encode_can
+from wire.links import LinkKind
 
 REPO = Path(__file__).resolve().parents[1]
 REPLY_TIMEOUT_S = 10.0
@@ -209,3 +214,36 @@ def host_stopped_discs(summary: dict) -> bool:
     ends = [e for e in summary["events"] if e["what"] in ("link closed", "stop requested")]
     return (summary["discs_stopped"] and bool(commands) and not any(commands[-1]["detail"]["rates_rad_s"])
             and bool(ends) and not any(ends[0]["detail"]["targets_rad_s"]) and not ends[0]["detail"]["streaming"])
+
+
+@contextmanager
+def served(kind: LinkKind, scene: Path, tmp_path: Path, address: str):
+    """The emulator of `scene` on a link of `kind`, as fast as the link carries and past the
+    scene's duration: `rig mock` as a subprocess for a kind it offers, else in the test's process.
+    `address`: for a kind that takes one and has no default. Yields (the spec a host opens,
+    summary()); summary() stops the emulator and returns its final state and event log."""
+    address = kind.default_address or address
+    if kind.option is None:
+        emu = EmulatorThread(make_emulator(load_scene(scene), kind, address, EmulatorConfig(realtime=False),
+                                           unbounded=True)).start()
+
+        def stop_thread() -> dict:
+            emu.stop()
+            return emu.emulator.summary()
+
+        yield kind.host_spec.format(url=emu.url), stop_thread
+        return
+    proc = RigMockProcess(scene, [kind.option, *([address] if kind.address else []), "--fast"],
+                          tmp_path / "mock.json")
+
+    def stop_process() -> dict:
+        rc, summary, err = proc.stop()
+        assert rc == 0, err
+        return summary
+
+    try:
+        yield kind.host_spec.format(url=proc.url), stop_process
+    finally:
+        if proc.proc.poll() is None:
+            proc.proc.kill()
+            proc.proc.wait()

@@ -1,18 +1,16 @@
-"""One back-to-back suite run unchanged over every link the emulator serves (pty, TCP, slcan over
-a pty, python-can virtual): the host driver against the emulated rig in as-fast-as-possible
-mode, every received sample checked against the Simulator's output for the same scene and seed.
-The pty, TCP and slcan cases run `rig mock` as a real subprocess."""
+"""One back-to-back suite run unchanged over every link kind in `wire.links.LINK_KINDS` (pty, TCP,
+slcan over a pty, python-can virtual): the host driver against the emulated rig in
+as-fast-as-possible mode, every received sample checked against the Simulator's output for the
+same scene and seed. The kinds `rig mock` offers run it as a real subprocess."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from drivers import open_rig
-from mock_hw.emulator import EmulatorConfig
-from mock_hw.model import load_scene
-from mock_hw.serve import virtual_rig
-from mock_support import RigMockProcess, host_stopped_discs, reference_rows, scene_table, wrapped_counts_error, write_scene
+from mock_support import host_stopped_discs, reference_rows, scene_table, served, wrapped_counts_error, write_scene
 from rigcore.batch import SampleBatch
+from wire.links import LINK_KINDS
 
 ODR_HZ = 250.0
 """Low enough that 10 s of rows cross python-can's slcan client (one byte per read) in seconds."""
@@ -27,38 +25,12 @@ def scene_path(tmp_path_factory):
     return write_scene(tmp_path_factory.mktemp("b2b") / "scene.toml", scene_table(odr_hz=ODR_HZ))
 
 
-@pytest.fixture(params=["pty", "tcp", "slcan", "virtual"])
+@pytest.fixture(params=LINK_KINDS, ids=lambda kind: kind.name)
 def link(request, scene_path, tmp_path):
     """(spec for open_rig, summary()): the emulator on one link; summary() stops it and returns
     its final state and event log."""
-    kind = request.param
-    if kind == "virtual":
-        channel = f"b2b-{request.node.name}"
-        emu = virtual_rig(load_scene(scene_path), channel, EmulatorConfig(realtime=False),
-                          unbounded=True).start()
-
-        def summary() -> dict:
-            emu.stop()
-            return emu.emulator.summary()
-
-        yield f"can:virtual:{channel}", summary
-        return
-    args = {"pty": ["--pty"], "tcp": ["--tcp", "127.0.0.1:0"], "slcan": ["--slcan-pty"]}[kind]
-    proc = RigMockProcess(scene_path, [*args, "--fast"], tmp_path / "mock.json")
-    spec = f"can:slcan:{proc.url}?sleep_after_open=0" if kind == "slcan" else proc.url
-    result = {}
-
-    def summary() -> dict:
-        rc, result["summary"], err = proc.stop()
-        assert rc == 0, err
-        return result["summary"]
-
-    try:
+    with served(request.param, scene_path, tmp_path, f"b2b-{request.node.name}") as (spec, summary):
         yield spec, summary
-    finally:
-        if proc.proc.poll() is None:
-            proc.proc.kill()
-            proc.proc.wait()
 
 
 def _collect(rig, n_rows: int) -> list[SampleBatch]:

@@ -1,13 +1,15 @@
 """Serial framing: COBS around `type (u8) | seq (u16) | payload | CRC-32 (u32)`, 0x00-delimited.
 
 `encode` makes one complete frame; `FrameDecoder` turns a byte stream back into messages,
-counting and dropping anything damaged (docs/protocol.md, "Framing").
+counting and dropping anything damaged (docs/protocol.md, "Framing"). `COBS_CRC` is this framing
+as the `ByteFraming` both ends of a byte link take as a parameter.
 """
 from __future__ import annotations
 
 import struct
 import zlib
 from dataclasses import dataclass
+from typing import Callable
 
 from cobs import cobs
 
@@ -81,6 +83,12 @@ class FrameDecoder:
         self._buf = bytearray()
         self._skip_to_delimiter = False
 
+    def counters(self) -> dict[str, int]:
+        """Frames decoded, bytes fed and every kind of damaged frame dropped."""
+        return {name: getattr(self, name) for name in (
+            "frames_ok", "bytes_in", "cobs_errors", "crc_errors", "short_frames", "unknown_types", "bad_payloads",
+            "oversize_frames")}
+
     @property
     def errors(self) -> int:
         """All dropped frames."""
@@ -138,3 +146,20 @@ class FrameDecoder:
                 del self.rejected[:-16]
             return
         self.frames_ok += 1
+
+
+@dataclass(frozen=True)
+class ByteFraming:
+    """How messages travel on a byte stream: `encode(msg, seq) -> bytes` frames one message;
+    `decoder()` makes a streaming decoder (`feed(bytes) -> list[Frame]`, `counters()`, `rejected`,
+    as FrameDecoder)."""
+
+    name: str
+    encode: Callable[[Message, int], bytes]
+    decoder: Callable[[], FrameDecoder]
+    resync: bytes
+    """Sent by a host when it opens the link: ends any partial frame in the rig's decoder."""
+
+
+COBS_CRC = ByteFraming("cobs-crc", encode, FrameDecoder, DELIMITER)
+"""The protocol's serial framing (docs/protocol.md)."""

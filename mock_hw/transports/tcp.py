@@ -24,6 +24,11 @@ def parse_host_port(text: str, option: str = "--tcp") -> tuple[str, int]:
     return host.strip("[]") or "127.0.0.1", port_n
 
 
+def listen(address: str) -> "TcpTransport":
+    """A TcpTransport on 'HOST:PORT' (`rig mock --tcp`)."""
+    return TcpTransport(*parse_host_port(address))
+
+
 SEND_BUFFER_BYTES = 256 * 1024
 """Kernel send buffer of a client's socket: bounds how far the model runs ahead of the host in
 as-fast-as-possible mode (autotuned buffers grow to megabytes)."""
