@@ -12,6 +12,7 @@ SUBCOMMANDS = {
     "sim": "daq.commands.sim",
     "reprocess": "daq.commands.reprocess",
     "inspect": "daq.commands.inspect",
+    "recover": "daq.commands.recover",
     "calibrate": "daq.commands.calibrate",
     "acquire": "daq.commands.acquire",
     "plot": "daq.commands.plot",
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except UserError as exc:
         print(f"rig {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_status
     except KeyboardInterrupt:
         print(f"rig {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -1,8 +1,9 @@
 """The one HDF5 log layout (docs/hdf5-layout.md): the only module that knows dataset names.
 
-Files are written in SWMR mode (libver 'latest'): every dataset is created before writing
-starts, rows are buffered and flushed at least every `flush_interval_s`, so a reader (or a file
-left by a killed writer) sees every row up to the last flush.
+Files are written in SWMR mode, in the HDF5 1.10 file format (`LIBVER`), which every HDF5 reader
+from 1.10 on opens: every dataset is created before writing starts, rows are buffered and
+flushed at least every `flush_interval_s`, so a reader (or a file left by a killed writer) sees
+every row up to the last flush. Every chunk carries a fletcher32 checksum.
 """
 from __future__ import annotations
 
@@ -19,14 +20,27 @@ from typing import Any, Iterator
 
 import h5py
 import numpy as np
+from tqdm import tqdm
 
+from daq.logfiles import Holder, WriterLock, check_output, partial_path, writer_of
 from rigcore.batch import SampleBatch
-from rigcore.errors import LogFormatError, StorageFull, UserError
+from rigcore.errors import LogFormatError, LogLost, StorageFull, UserError
 from rigcore.riginfo import RigInfo
 
 FORMAT_NAME = "rig-log"
 ESTIMATES_FORMAT_NAME = "rig-estimates"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: fletcher32 checksums on every chunk, the HDF5 1.10 file format, gzip, `complete` a u1.
+1: no checksums, the newest file format of the library that wrote it (HDF5 2.0), lzf."""
+OLD_FORMAT_VERSIONS = (1,)
+"""Read, with a warning (`LogReader.warning`); `rig recover --compat` rewrites them."""
+
+LIBVER = ("v110", "v110")
+"""HDF5 file format bounds of every file written: the oldest that has SWMR, the chunk indexes of
+resizable datasets it uses and checksummed metadata (HDF5 1.10), so that HDF5 1.10 to 2.0
+readers open them (h5dump, HDFView, MATLAB, h5py; docs/hdf5-layout.md)."""
+GZIP_LEVEL = 4
+"""gzip (deflate) is in every HDF5 build; lzf is h5py's alone."""
 
 CLOSE_RESERVE_BYTES = 1 << 20
 """Room kept free for closing a log (its last events, attributes and metadata): writing rows
@@ -83,6 +97,15 @@ def _json_attr(value: Any) -> str:
     return json.dumps(value, sort_keys=True, allow_nan=True)
 
 
+def storage_options(compressed: bool) -> dict[str, Any]:
+    """h5py create_dataset options of every chunked dataset: fletcher32 checksums, and gzip
+    (with byte shuffling) where compressed."""
+    kw: dict[str, Any] = {"fletcher32": True}
+    if compressed:
+        kw.update(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True)
+    return kw
+
+
 class _Table:
     """A group of resizable datasets sharing one row count, appended through a row buffer."""
 
@@ -90,9 +113,9 @@ class _Table:
         self.group = group
         self.columns = columns
         self.n_rows = 0
-        kw = {"compression": "lzf", "shuffle": True} if compression == "lzf" else {}
-        if compression not in (None, "lzf"):
-            raise UserError(f"unknown compression {compression!r} (use 'lzf' or none)")
+        if compression not in (None, "gzip"):
+            raise UserError(f"unknown compression {compression!r} (use 'gzip' or none)")
+        kw = storage_options(compression == "gzip")
         for name, (shape, dtype, unit, desc) in columns.items():
             ds = group.create_dataset(
                 name, shape=(0, *shape), maxshape=(None, *shape), dtype=dtype,
@@ -155,10 +178,10 @@ class _ClosesOnExit:
             self.abort()
 
 
-def _set_text(attrs: h5py.AttributeManager, key: str, text: str) -> None:
+def _set_text(attrs: h5py.AttributeManager, key: str, text: str | bytes) -> None:
     """A string attribute, fixed-length UTF-8: variable-length strings live in a global heap, and
     HDF5 can loop forever reading a damaged one (HDFGroup/hdf5#1707), so a log has none."""
-    raw = text.encode("utf-8")
+    raw = text.encode("utf-8") if isinstance(text, str) else text
     attrs.create(key, raw, dtype=h5py.string_dtype("utf-8", max(len(raw), 1)))
 
 
@@ -172,7 +195,7 @@ def _get_text(attrs: h5py.AttributeManager, key: str) -> str | None:
 
 def _write_root_attrs(f: h5py.File, format_name: str, attrs: dict[str, Any]) -> None:
     _set_text(f.attrs, "format", format_name)
-    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["format_version"] = np.int64(FORMAT_VERSION)
     _set_text(f.attrs, "software_version", software_version())
     f.attrs["created_unix_s"] = time.time()
     for key, value in attrs.items():
@@ -191,8 +214,11 @@ class LogContents:
 class LogWriter(_ClosesOnExit):
     """Writes one log. Use as a context manager; `close()` marks the file complete.
 
-    With `overwrite`, an existing file is only replaced once the new one is complete (written
-    under a temporary name and renamed on close); without it an existing file is an error.
+    The writer holds the log's lock (`daq.logfiles`) from start to close: a second writer is
+    refused (LogBusy), even with `overwrite`. With `overwrite`, an existing regular file is only
+    replaced once the new one is complete (written as `.NAME.partial-PID` and renamed on close);
+    without it an existing file is an error, and nothing but a regular file is ever replaced.
+    A close that finds the path no longer naming the file written raises LogLost.
     """
 
     def __init__(
@@ -204,25 +230,47 @@ class LogWriter(_ClosesOnExit):
         contents: LogContents = LogContents(),
         overwrite: bool = False,
         chunk_rows: int = 16384,
-        compression: str | None = "lzf",
+        compression: str | None = "gzip",
         flush_interval_s: float = 0.25,
     ):
         self.path = Path(path)
-        if self.path.exists() and not overwrite:
-            raise UserError(f"{self.path}: file exists (use --overwrite to replace it)")
-        if self.path.is_dir():
-            raise UserError(f"{self.path}: is a directory")
-        self._write_path = (
-            self.path.with_name(f".{self.path.name}.partial-{os.getpid()}") if self.path.exists() else self.path
-        )
+        self._lock = WriterLock(self.path)
         try:
-            self._file = h5py.File(self._write_path, "x", libver="latest")
-        except (OSError, FileExistsError) as exc:
-            raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
+            check_output(self.path, overwrite, locked=True)
+            self._write_path = partial_path(self.path) if os.path.lexists(self.path) else self.path
+            self._lock.announce(self._write_path)
+            try:
+                self._file = h5py.File(self._write_path, "x", libver=LIBVER)
+            except (OSError, FileExistsError) as exc:
+                raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
+            self._identity = _identity(os.fstat(self._file.id.get_vfd_handle()))
+            try:
+                self._create(source, attrs, contents, chunk_rows, compression)
+            except BaseException:
+                self._file.close()
+                self._write_path.unlink(missing_ok=True)
+                raise
+        except BaseException:
+            self._lock.release()
+            raise
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        self._segment = 0
+        self.closed = False
+        self.full: StorageFull | None = None
+        """Set when the output ran out of room: rows are no longer written (events still are,
+        from the reserve, so that a session can say why it stopped)."""
+        self.rows_dropped = 0
+        """Sample rows that could not be written for want of room."""
+        self._chunk_bytes = sum(t.chunk_bytes() for t in self._tables.values())
+
+    def _create(self, source: str, attrs: dict[str, Any], contents: LogContents, chunk_rows: int,
+                compression: str | None) -> None:
+        """Every attribute and dataset, then SWMR mode."""
         f = self._file
         _write_root_attrs(f, FORMAT_NAME, attrs)
         _set_text(f.attrs, "source", source)
-        f.attrs["complete"] = False
+        f.attrs["complete"] = np.uint8(0)
         self._tables = {"samples": _Table(f.create_group("samples"), _SAMPLE_COLUMNS, chunk_rows, compression)}
         self._tables["batches"] = _Table(f.create_group("batches"), _BATCH_COLUMNS, 1024, compression)
         self._tables["events"] = _Table(f.create_group("events"), _EVENT_COLUMNS, 256, None)
@@ -236,16 +284,6 @@ class LogWriter(_ClosesOnExit):
             g = f.require_group("estimates").create_group(method)
             self._tables[f"estimates/{method}"] = _Table(g, _ESTIMATE_COLUMNS, 4096, compression)
         f.swmr_mode = True
-        self._flush_interval_s = flush_interval_s
-        self._last_flush = time.monotonic()
-        self._segment = 0
-        self.closed = False
-        self.full: StorageFull | None = None
-        """Set when the output ran out of room: rows are no longer written (events still are,
-        from the reserve, so that a session can say why it stopped)."""
-        self.rows_dropped = 0
-        """Sample rows that could not be written for want of room."""
-        self._chunk_bytes = sum(t.chunk_bytes() for t in self._tables.values())
 
     # -- appending -------------------------------------------------------------------------
     @property
@@ -353,8 +391,10 @@ class LogWriter(_ClosesOnExit):
 
     # -- closing ---------------------------------------------------------------------------
     def close(self, final_attrs: dict[str, Any] | None = None) -> None:
-        """Flush, mark complete with `final_attrs`, and move the file into place. Rows that
-        found no room are dropped (StorageFull after closing, unless a flush said so before)."""
+        """Flush, mark complete with `final_attrs`, move the file into place and let go of the
+        lock. Rows that found no room are dropped (StorageFull after closing, unless a flush
+        said so before). LogLost if the path no longer names the file written (another program
+        moved, replaced or removed it): nothing is then moved or marked through the path."""
         if self.closed:
             return
         self.closed = True
@@ -362,46 +402,109 @@ class LogWriter(_ClosesOnExit):
         full_before = self.full
         try:
             try:
-                self.flush()
-            except StorageFull:
-                self.flush()  # the events and attributes fit the reserve
-            try:  # in place: a SWMR reader (rig inspect --follow) may hold the file open
-                _mark_complete(self._file, final_attrs)
-                marked = True
-            except (OSError, RuntimeError, KeyError):
-                pass  # an HDF5 that allows no new attributes in SWMR mode: reopen below
+                try:
+                    self.flush()
+                except StorageFull:
+                    self.flush()  # the events and attributes fit the reserve
+                try:  # in place: a SWMR reader (rig inspect --follow) may hold the file open
+                    _mark_complete(self._file, final_attrs)
+                    marked = True
+                except (OSError, RuntimeError, KeyError):
+                    pass  # an HDF5 that allows no new attributes in SWMR mode: reopen below
+            finally:
+                self._file.close()
+            self._check_still_named()
+            if not marked:
+                with h5py.File(self._write_path, "r+", libver=LIBVER) as f:
+                    _mark_complete(f, final_attrs)
+            if self._write_path != self.path:
+                try:
+                    check_output(self.path, overwrite=True, locked=True)
+                except UserError as exc:
+                    raise LogLost(f"{exc}; the new log stays in {self._write_path.name}") from None
+                os.replace(self._write_path, self.path)
         finally:
-            self._file.close()
-        if not marked:
-            with h5py.File(self._write_path, "r+", libver="latest") as f:
-                _mark_complete(f, final_attrs)
-        if self._write_path != self.path:
-            os.replace(self._write_path, self.path)
+            self._lock.release()
         if self.full is not None and full_before is None:
             raise self.full  # found only now: the caller has not been told
 
+    def _check_still_named(self) -> None:
+        if self._still_named():
+            return
+        where = "" if self._write_path == self.path else f" (as {self._write_path.name}, to replace it at the close)"
+        raise LogLost(f"{self.path}: the log being written{where} was moved, replaced or deleted by another program "
+                      f"while this writer had it: its {self.n_samples} samples are not there")
+
+    def _still_named(self) -> bool:
+        """The write path still names the file this writer created."""
+        try:
+            return _identity(os.lstat(self._write_path)) == self._identity
+        except OSError:
+            return False
+
     def abort(self) -> None:
         """Close without marking complete; a temporary file (overwrite case) is removed."""
+        self._end(remove=self._write_path != self.path)
+
+    def discard(self) -> None:
+        """Abort and delete the output: for errors that make the file worthless (e.g. a bad option)."""
+        self._end(remove=True)
+
+    def _end(self, remove: bool) -> None:
+        """Close unmarked, remove the file if asked (only if the path still names it), let go of the lock."""
         if self.closed:
             return
         self.closed = True
         try:
             self._file.close()
         finally:
-            if self._write_path != self.path:
-                self._write_path.unlink(missing_ok=True)
+            try:
+                if remove and self._still_named():
+                    self._write_path.unlink(missing_ok=True)
+            finally:
+                self._lock.release()
 
-    def discard(self) -> None:
-        """Abort and delete the output: for errors that make the file worthless (e.g. a bad option)."""
-        self.abort()
-        self._write_path.unlink(missing_ok=True)
+
+def _identity(st: os.stat_result) -> tuple[int, int]:
+    return st.st_dev, st.st_ino
 
 
 def _mark_complete(f: h5py.File, final_attrs: dict[str, Any] | None) -> None:
     for key, value in (final_attrs or {}).items():
         _set_text(f.attrs, key, _json_attr(value))
-    f.attrs["complete"] = True
+    f.attrs["complete"] = np.uint8(1)
     f.attrs["closed_unix_s"] = time.time()
+
+
+def _datasets(f: h5py.File) -> list[h5py.Dataset]:
+    """Every dataset of the file once (a hard link to one seen is left out)."""
+    seen: dict = {}
+
+    def visit(name: str, obj) -> None:
+        if isinstance(obj, h5py.Dataset):
+            seen.setdefault(obj.id, obj)
+    f.visititems(visit)
+    return list(seen.values())
+
+
+def _read_checked(path: Path, ds: h5py.Dataset, stop: int) -> None:
+    """Read rows [0, stop) of `ds` in blocks of whole chunks; LogFormatError naming the first
+    damaged chunk's rows."""
+    chunk = ds.chunks[0]
+    step = chunk * max(1, VERIFY_BLOCK_BYTES // max(int(np.prod(ds.chunks)) * ds.dtype.itemsize, 1))
+    for a in range(0, stop, step):
+        try:
+            ds[a:min(a + step, stop)]
+        except OSError:
+            for c in range(a, min(a + step, stop), chunk):  # which chunk
+                try:
+                    ds[c:min(c + chunk, stop)]
+                except OSError as exc:
+                    what = "fails its checksum or does not decode" if ds.fletcher32 else "does not decode"
+                    rows = f"rows {c}-{min(c + chunk, ds.shape[0]) - 1}"
+                    raise LogFormatError(f"{path}: damaged data in {ds.name}, {rows}: the chunk {what} "
+                                         f"({' '.join(_h5_reason(exc).split())})") from None
+            raise
 
 
 def _os_reason(exc: BaseException) -> str:
@@ -447,6 +550,37 @@ def _reads_file(method):
 
 
 # ---------------------------------------------------------------------------------------------
+def open_h5(path: Path) -> tuple[h5py.File, bool]:
+    """`path` open for reading, and whether only as a SWMR reader: a file being written, or left
+    by a killed writer, is flagged open-for-write, which only a SWMR reader passes (and HDF5
+    readers other than this one refuse: `rig recover`). LogFormatError for anything else."""
+    try:
+        return h5py.File(path, "r"), False
+    except (OSError, RuntimeError) as exc:
+        # anything but the flag is damage; a SWMR open of a damaged file would retry
+        if "open for write" not in str(exc):
+            raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
+    try:
+        return h5py.File(path, "r", libver="latest", swmr=True), True
+    except (OSError, RuntimeError) as exc:
+        raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
+
+
+@dataclass(frozen=True)
+class Verified:
+    """What `LogReader.verify` read."""
+
+    datasets: int
+    chunks: int
+    unchecked: tuple[str, ...]
+    """Chunked datasets without checksums (format 1): only undecodable chunks show there."""
+    skipped_rows: int
+    """Rows of a log being written left unread: each dataset's last chunk, which its writer rewrites."""
+
+
+VERIFY_BLOCK_BYTES = 8 << 20
+
+
 class LogReader:
     """Reads a log (complete, or left by a killed writer, or being written: opened as SWMR reader)."""
 
@@ -454,17 +588,10 @@ class LogReader:
         self.path = Path(path)
         if not self.path.is_file():
             raise LogFormatError(f"{self.path}: no such file")
-        try:
-            self._file = h5py.File(self.path, "r")
-        except (OSError, RuntimeError) as exc:
-            # A file being written (or left by a killed writer) is flagged open-for-write: it opens
-            # as a SWMR reader. Anything else is damage; a SWMR open of a damaged file would retry.
-            if "open for write" not in str(exc):
-                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
-            try:
-                self._file = h5py.File(self.path, "r", libver="latest", swmr=True)
-            except (OSError, RuntimeError) as exc2:
-                raise LogFormatError(f"{self.path}: not a readable HDF5 file ({_h5_reason(exc2)})") from None
+        self._file, self.swmr_only = open_h5(self.path)
+        """`swmr_only`: being written, or left by a killed writer (`writer()` tells which)."""
+        self.warning: str | None = None
+        """Set for a log in an older format version: what it lacks, and how to rewrite it."""
         try:
             self._validate()
         except LogFormatError:
@@ -479,7 +606,11 @@ class LogReader:
         if _get_text(f.attrs, "format") != FORMAT_NAME:
             raise LogFormatError(f"{self.path}: not a rig log (attribute 'format' is {f.attrs.get('format')!r})")
         version = int(f.attrs.get("format_version", -1))
-        if version != FORMAT_VERSION:
+        if version in OLD_FORMAT_VERSIONS:
+            self.warning = (f"{self.path}: format_version {version}: no checksums (damaged data goes unnoticed) and "
+                            f"HDF5 2.0's file format (HDF5 1.10-1.14 readers cannot open it); "
+                            f"`rig recover --compat {self.path}` rewrites it in format {FORMAT_VERSION}")
+        elif version != FORMAT_VERSION:
             raise LogFormatError(f"{self.path}: format_version {version} is not supported (this is {FORMAT_VERSION})")
         for name, (shape, *_rest) in _SAMPLE_COLUMNS.items():
             key = f"samples/{name}"
@@ -522,6 +653,35 @@ class LogReader:
     @_reads_file
     def complete(self) -> bool:
         return bool(self._file.attrs.get("complete", False))
+
+    def writer(self) -> Holder | None:
+        """The live writer of this file (it holds the log's lock), or None."""
+        return writer_of(self.path)
+
+    @_reads_file
+    def verify(self, progress: bool = False) -> Verified:
+        """Read every chunk of every dataset, so that HDF5 checks each one's fletcher32 checksum;
+        LogFormatError naming the dataset and rows of a damaged chunk. In a log being written,
+        each dataset's last chunk is left out: its writer may be rewriting it this moment."""
+        datasets = _datasets(self._file)
+        live = self.swmr_only and self.writer() is not None
+        chunks, skipped, unchecked = 0, 0, []
+        total = sum(ds.shape[0] for ds in datasets if ds.chunks and ds.ndim)
+        with tqdm(total=total, unit="rows", unit_scale=True, disable=None if progress else True,
+                  desc=f"verify {self.path.name}", leave=False) as bar:
+            for ds in datasets:
+                if ds.chunks is None or not ds.ndim:
+                    ds[()]
+                    continue
+                if not ds.fletcher32:
+                    unchecked.append(ds.name)
+                n = ds.shape[0]
+                stop = (n - 1) // ds.chunks[0] * ds.chunks[0] if live and n else n
+                skipped += n - stop
+                _read_checked(self.path, ds, stop)
+                chunks += ds.id.get_num_chunks()
+                bar.update(n)
+        return Verified(len(datasets), chunks, tuple(unchecked), skipped)
 
     @_reads_file
     def refresh(self) -> None:
@@ -631,17 +791,16 @@ class EstimatesWriter(_ClosesOnExit):
     def __init__(self, path: str | os.PathLike, *, methods: list[str], attrs: dict[str, Any],
                  overwrite: bool = False):
         self.path = Path(path)
-        if self.path.exists() and not overwrite:
-            raise UserError(f"{self.path}: file exists (use --overwrite to replace it)")
-        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        check_output(self.path, overwrite)
+        self._tmp = partial_path(self.path)
         try:
-            self._file = h5py.File(self._tmp, "w", libver="latest")
+            self._file = h5py.File(self._tmp, "w", libver=LIBVER)
         except OSError as exc:
             raise UserError(f"{self.path}: cannot create the output file ({_os_reason(exc)})") from None
         f = self._file
         _write_root_attrs(f, ESTIMATES_FORMAT_NAME, attrs)
         est = f.create_group("estimates")
-        self._tables = {m: _Table(est.create_group(m), _ESTIMATE_COLUMNS, 4096, "lzf") for m in methods}
+        self._tables = {m: _Table(est.create_group(m), _ESTIMATE_COLUMNS, 4096, "gzip") for m in methods}
 
     def append(self, method: str, est) -> None:
         self._tables[method].append({
@@ -656,9 +815,12 @@ class EstimatesWriter(_ClosesOnExit):
             for table in self._tables.values():
                 table.write_pending()
             self._file.close()
+            check_output(self.path, overwrite=True)  # still nothing but a regular file to replace
             os.replace(self._tmp, self.path)
-        except OSError as exc:
+        except (OSError, UserError) as exc:
             self._tmp.unlink(missing_ok=True)
+            if isinstance(exc, UserError):
+                raise
             raise UserError(f"{self.path}: cannot write ({_os_reason(exc)})") from None
 
     def abort(self) -> None:

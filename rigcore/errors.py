@@ -1,9 +1,12 @@
 """Error classes. A `UserError` is a mistake in what the user gave us (a file, an option, a
-port): the `rig` command prints it as one line and exits with status 2, never a traceback."""
+port): the `rig` command prints it as one line and exits with status 2 (or the class's
+`exit_status`), never a traceback."""
 
 
 class UserError(Exception):
     """Bad input from the user: reported as one line, exit status 2."""
+
+    exit_status = 2
 
 
 class SceneError(UserError):
@@ -29,3 +32,10 @@ class StorageFull(UserError):
 
 class ProtocolError(Exception):
     """A frame that cannot be decoded (bad COBS, bad CRC, short, unknown type). Counted and dropped."""
+
+
+class LogLost(UserError):
+    """A log's path no longer names the file its writer wrote (another program moved, replaced
+    or removed it while it was written): the run's rows are not where the user will look."""
+
+    exit_status = 4

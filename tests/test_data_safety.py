@@ -1,7 +1,7 @@
 """Data safety: nothing in the code base deserialises with pickle or runs text as code; logs carry
 their metadata as JSON and readers validate it; the emulator listens on loopback unless told
 otherwise; `rig acquire` never replaces an existing log unless asked, and then only once the
-new log is complete."""
+new log is complete (a killed replacement is named by `rig inspect` and adopted by `rig recover`)."""
 from __future__ import annotations
 
 import ast
@@ -22,6 +22,7 @@ from daq.commands.sim import simulate_to_log
 from daq.layout import LogReader, LogWriter
 from mock_hw.model import Simulator, load_scene
 from fault_support import GUARD_S, RATE_RAD_S, fault_scene, rig_command, rig_env
+from log_support import assert_plain_attributes
 from mock_support import scene_table, write_scene
 from rigcore.errors import LogFormatError
 from rigcore.riginfo import RigInfo
@@ -98,19 +99,12 @@ PLAIN_ATTRS = {"format", "format_version", "software_version", "source", "create
 
 
 def assert_metadata_is_plain(path: Path) -> dict:
-    """Every attribute in the file is a string, number or bool (no opaque or object data that a
-    pickle could hide in), strings fixed-length (no global heap: HDF5 can hang on a damaged one);
-    every root attribute beyond the plain ones is a JSON object or array. Returns the decoded
-    JSON attributes."""
+    """Every attribute in the file is a fixed-length string or a plain number (`assert_plain_attributes`:
+    no opaque or object data that a pickle could hide in); every root attribute beyond the plain
+    ones is a JSON object or array. Returns the decoded JSON attributes."""
+    assert_plain_attributes(path)
     decoded = {}
     with h5py.File(path, "r") as f:
-        objects = [f]
-        f.visititems(lambda name, obj: objects.append(obj))
-        for obj in objects:
-            for key in obj.attrs:
-                t = obj.attrs.get_id(key).get_type()
-                assert t.get_class() in (h5py.h5t.STRING, h5py.h5t.INTEGER, h5py.h5t.FLOAT, h5py.h5t.ENUM), (obj.name, key)
-                assert not (t.get_class() == h5py.h5t.STRING and t.is_variable_str()), (obj.name, key)
         for key, value in f.attrs.items():
             if key in PLAIN_ATTRS:
                 continue
@@ -222,6 +216,18 @@ def test_acquire_never_replaces_a_log_unless_asked_and_then_only_once_complete(t
         (partial,) = tmp_path.glob(".run.h5.partial-*")  # the new one was being written beside it
         with LogReader(partial) as log:
             assert not log.complete and log.attr("source") == "acquire" and log.n_samples > 0
+            killed_rows = log.n_samples
+        shown = subprocess.run(rig_command("inspect", str(out)), cwd=REPO, env=rig_env(), capture_output=True,
+                               text=True, timeout=GUARD_S)
+        assert shown.returncode == 0 and partial.name in shown.stdout and "--adopt" in shown.stdout
+        adopted = subprocess.run(rig_command("recover", str(out), "--adopt", "--quiet"), cwd=REPO, env=rig_env(),
+                                 capture_output=True, text=True, timeout=GUARD_S)
+        assert adopted.returncode == 0, adopted.stderr
+        assert not partial.exists()
+        with h5py.File(out, "r") as f:  # the killed session's rows, now readable by any reader
+            assert f.attrs["source"] == b"acquire" and f.attrs["complete"] == 0
+            assert len(f["samples/seq"]) == killed_rows
+        before = out.read_bytes()
 
         done = subprocess.run(rig_command("acquire", "--port", mock.url, *base, "--overwrite", "--duration", "1"),
                               cwd=REPO, env=rig_env(), capture_output=True, text=True, timeout=GUARD_S)

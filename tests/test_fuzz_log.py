@@ -76,7 +76,7 @@ KILLED_WRITER = textwrap.dedent("""
 def logs(tmp_path_factory) -> dict[str, Path]:
     """Each undamaged log (by name; damaged copies are made from these)."""
     d = tmp_path_factory.mktemp("logs")
-    write_log(d / "acquired.h5", "lzf")
+    write_log(d / "acquired.h5", "gzip")
     write_log(d / "simulated.h5", None)
     killed = d / "killed.h5"
     code = KILLED_WRITER.format(tests=str(Path(__file__).parent), path=str(killed), n=N_ROWS)

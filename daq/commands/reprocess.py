@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from tqdm import tqdm
 
 from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
+from daq.logfiles import check_output
 from estimator import make_estimator, method_names, method_params
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
@@ -78,9 +80,13 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                    overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
     """Stream `src` through each method into `dst`; returns estimates written per method. With
     `calibration` (a calibration file of the log's rig), the samples the estimators see are
-    calibrated (not the strapdown reference, which has no discs)."""
+    calibrated (not the strapdown reference, which has no discs). A damaged log (a chunk whose
+    checksum fails) is refused before any work."""
     counts = {m: 0 for m in methods}
     with LogReader(src) as log:
+        if log.warning:
+            print(f"rig reprocess: warning: {log.warning}", file=sys.stderr)
+        log.verify(progress=progress)
         rig = log.rig_info
         if rig is None:
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
@@ -126,8 +132,7 @@ def run(args: argparse.Namespace) -> int:
     for src, dst in zip(args.inputs, outputs):
         if not src.is_file():
             raise UserError(f"{src}: no such file")
-        if dst.exists() and not args.overwrite:
-            raise UserError(f"{dst}: file exists (use --overwrite to replace it)")
+        check_output(dst, args.overwrite)
         if dst.resolve() == src.resolve():
             raise UserError(f"{dst}: the output would replace the input")
     if args.cal is not None:  # a bad file, or one of another rig, is refused before any work

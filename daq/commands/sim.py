@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="override the scene's duration_s")
     p.add_argument("--seed", type=int, metavar="N", help="override the scene's seed")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
-    p.add_argument("--compress", action="store_true", help="lzf-compress the datasets (slower)")
+    p.add_argument("--compress", action="store_true", help="gzip-compress the datasets (slower)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -31,7 +31,7 @@ def simulate_to_log(scene, output: Path, *, overwrite: bool = False, compress: b
     attrs = {"scene": scene.to_dict(), "rig": sim.rig_info().to_dict()}
     contents = LogContents(truth=True, reference=True)
     with LogWriter(output, source="sim", attrs=attrs, contents=contents, overwrite=overwrite,
-                   compression="lzf" if compress else None, chunk_rows=BLOCK_ROWS,
+                   compression="gzip" if compress else None, chunk_rows=BLOCK_ROWS,
                    flush_interval_s=float("inf")) as log, \
             tqdm(total=scene.duration_s, unit="s", unit_scale=True, disable=None if progress else True,
                  desc=f"sim {output.name}", leave=False) as bar:

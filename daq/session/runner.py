@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from daq.logfiles import check_output
 from drivers import Rig, open_rig
 from drivers.protocol import Fault, State
 from rigcore.batch import SampleBatch
@@ -67,12 +68,13 @@ class Outcome:
 
 
 def check_writable(path: Path, option: str, overwrite: bool) -> None:
-    """Refuse an output path before the rig is touched: existing without --overwrite, a folder,
-    or in a folder that does not exist or cannot be written."""
-    if path.is_dir():
-        raise SessionError(f"{option} {path}: is a directory")
-    if path.exists() and not overwrite:
-        raise SessionError(f"{option} {path}: file exists (use --overwrite to replace it)")
+    """Refuse an output path before the rig is touched: existing without --overwrite, being
+    written by another writer, not a regular file, or in a folder that does not exist or cannot
+    be written."""
+    try:
+        check_output(path, overwrite)
+    except UserError as exc:
+        raise SessionError(f"{option} {exc}") from None
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise SessionError(f"{option} {path}: folder {folder} does not exist")
