@@ -5,6 +5,7 @@ unfinished replacement a killed --overwrite left is named by inspect and adopted
 from __future__ import annotations
 
 import json
+import os
 
 import h5py
 import numpy as np
@@ -138,3 +139,20 @@ def test_format_1_logs_open_with_a_warning_and_compat_rewrites_them(tmp_path):
     assert all(checksummed(path).values())
     with LogReader(path) as log:
         assert log.warning is None and log.complete
+
+
+def test_an_unfinished_replacement_older_than_the_log_is_not_offered_for_adoption(tmp_path):
+    path = tmp_path / "run.h5"
+    killed_log(path, rows=400)  # a log (killed, not yet recovered) to replace
+    partial = killed_log(path, rows=800, overwrite=True)
+    assert rig("recover", str(path), "--quiet").returncode == 0  # the log is newer than the partial now
+    os.utime(partial, (1e9, 1e9))
+    shown = rig("inspect", str(path))
+    (line,) = [x for x in shown.stdout.splitlines() if partial.name in x]
+    assert line.startswith("older ") and "--adopt" not in line
+    r = rig("recover", str(path), "--adopt")
+    assert r.returncode == 2
+    one_error_line(r, "recover", f"{partial.name} is older than it")
+    assert partial.exists()
+    with LogReader(path) as log:
+        assert log.n_samples == 400

@@ -102,6 +102,9 @@ def partial_line(log: Path, p: Partial) -> str:
     except LogFormatError:
         what = "unreadable"
     when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(p.mtime_unix_s))
+    if p.mtime_unix_s < log.stat().st_mtime:
+        return (f"older     {p.path.name}: an unfinished replacement ({what}, last written {when}) older than this "
+                f"log, whose writer (process {p.pid}) is gone")
     return (f"newer     {p.path.name}: an unfinished replacement of this log ({what}, last written {when}) whose "
             f"writer (process {p.pid}) is gone: `rig recover {log} --adopt` puts it in this log's place")
 

@@ -44,6 +44,9 @@ def _recover(log: Path, lock: WriterLock, args: argparse.Namespace) -> int:
         if not left:
             raise UserError(f"{log}: no unfinished replacement (.{log.name}.partial-PID) beside it to adopt")
         src, reason = left[0].path, "adopted: the unfinished replacement a killed writer left"
+        if log.is_file() and left[0].mtime_unix_s < log.stat().st_mtime:
+            raise UserError(f"{log}: its newest unfinished replacement {src.name} is older than it: adopting it would "
+                            "put older rows in the place of newer ones (remove the log first if that is meant)")
     else:
         if not log.is_file():
             hint = f" (an unfinished replacement is: --adopt recovers {left[0].path.name} as {log})" if left else ""
