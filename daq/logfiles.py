@@ -85,6 +85,8 @@ def holder(log: Path) -> Holder | None:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
             return _read_holder(fd)
+        except OSError:
+            return None  # a file system without locks: no writer can hold one there
         fcntl.flock(fd, fcntl.LOCK_UN)
         return None
     finally:
@@ -137,6 +139,10 @@ class WriterLock:
                     continue
                 raise LogBusy(f"{self.log}: being written by {other.describe()}: a second writer is refused, "
                               "even with --overwrite") from None
+            except OSError as exc:
+                os.close(fd)
+                raise UserError(f"{self.log}: cannot lock {self._path.name} ({exc.strerror or exc}): a log is "
+                                "written only where its writer can hold a lock") from None
             # the lock file may have been removed (by a writer that just let go) before we locked it
             try:
                 current = os.stat(self._path, follow_symlinks=False)
