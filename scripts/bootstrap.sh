@@ -1,5 +1,5 @@
-# Sourced by scripts/demo and scripts/test: create .venv on first use and install the project
-# into it (again whenever pyproject.toml changes). Leaves $PY pointing at the venv's python.
+# Sourced by every script here: create .venv on first use and install the project into it (again
+# whenever pyproject.toml changes). Leaves $PY pointing at the venv's python and $ROOT at the repo.
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 VENV="$ROOT/.venv"

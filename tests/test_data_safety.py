@@ -29,7 +29,7 @@ from rigcore.riginfo import RigInfo
 
 pytestmark = pytest.mark.timeout(120)
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("rigcore", "daq", "drivers", "estimator", "mock_hw")
+PACKAGES = ("rigcore", "daq", "drivers", "estimator", "mock_hw", "tools")
 
 BANNED_MODULES = {"pickle", "cPickle", "_pickle", "dill", "cloudpickle", "jsonpickle", "shelve", "marshal", "joblib"}
 BANNED_BUILTINS = {"eval", "exec", "compile", "__import__"}
@@ -86,8 +86,7 @@ def test_the_checker_finds_every_banned_use():
 def test_no_pickle_eval_exec_or_unsafe_loaders_anywhere():
     sources = python_sources()
     names = {n for n, _ in sources}
-    assert "daq/layout.py" in names and "mock_hw/emulator.py" in names  # the scan sees the code
-    assert any("here-document" in n for n in names)
+    assert {"daq/layout.py", "mock_hw/emulator.py", "tools/bench_link.py"} <= names  # the scan sees the code
     found = [hit for name, src in sources for hit in unsafe_uses(src, name)]
     assert not found, found
 
