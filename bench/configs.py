@@ -64,7 +64,7 @@ def with_defaults(configs: list[Config]) -> list[Config]:
     return configs + [config(s.name) for s in bench_methods() if s.name not in named]
 
 
-_LABELS = {"window_turns": "K", "rate_hz": "out", "accel_process_noise": "qa", "bias_process_noise": "qb",
+_LABELS = {"window_turns": "K", "rate_hz": "out", "lag_s": "lag", "jerk_density": "jerk",
            "harmonics_2w": "2w", "trend": "trend"}
 
 
@@ -72,24 +72,14 @@ def bench_configs(quick: bool = False) -> list[Config]:
     """The benchmark grid; `quick` keeps the extremes and the defaults of each axis."""
     windows = (1, 4, 16) if quick else (1, 2, 4, 8, 16)
     demod_rates = (100.0,) if quick else (50.0, 100.0, 400.0)
-    qas = (0.005, 0.05, 0.5) if quick else (0.005, 0.02, 0.05, 0.2, 0.5, 2.0)
-    qbs = (0.01,) if quick else (0.01, 1.0)
+    lags = (0.0, 0.05, 0.2) if quick else (0.0, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2)
     out = [config("quarter-turn")]
     out += [config("demod", window_turns=k, rate_hz=r) for k in windows for r in demod_rates]
     out += [config("demod", window_turns=4, rate_hz=100.0, harmonics_2w=True)]
     out += [config("demod", window_turns=4, rate_hz=100.0, trend=False)] if not quick else []
-    out += [kalman(qa, qb) for qa in qas for qb in qbs]
-    if not quick:
-        out += [kalman(0.05, 0.01, rate_hz=400.0)]
+    out += [config("kalman", lag_s=lag) for lag in lags]
+    out += [config("smoother")] + ([config("smoother", jerk_density=300.0)] if not quick else [])
     out += [config("strapdown"), config("strapdown", rate_hz=100.0)]
     if not quick:
         out += [config("strapdown", rate_hz=400.0)]
     return with_defaults(out)
-
-
-def kalman(accel_process_noise: float, bias_process_noise: float, rate_hz: float = 100.0) -> Config:
-    """A kalman tuning, with its validity gate on the posterior std at about three times the
-    steady-state std of that tuning (which grows like the square root of accel_process_noise), so
-    that the gate flags the start-up transient but not the steady state of a fast tuning."""
-    return config("kalman", accel_process_noise=accel_process_noise, bias_process_noise=bias_process_noise,
-                  rate_hz=rate_hz, max_accel_std_m_s2=max(0.05, 0.4 * accel_process_noise ** 0.5))

@@ -1,269 +1,290 @@
-"""`kalman`: a state-space filter over every sample.
+"""`kalman`: the rig's state-space model (estimator/statespace) run live, as a fixed-lag smoother.
 
-State: body specific force A_x, A_y, A_z (random walks, `accel_process_noise`) and each disc's
-DC level D_X, D_Y, D_Z (random walks, `bias_process_noise`); the process noises set the bandwidth.
-Measurement of disc d at each sample: y_d + r w_d^2 = A_p cos theta + A_q sin theta + D_d + noise
-(with `harmonics_2w` also + C_d cos 2 theta + S_d sin 2 theta, the cross-axis rate terms, as six more
-random-walk states, `harmonic_process_noise`), at the measured encoder angle, with the measured disc rate w_d removing the large centripetal
-term (so D_d = bias - 2 r w O_k - ... changes only with the body rate). Every reading is one scalar
-update in Joseph form, (I - K h) P (I - K h)^T + R K K^T, and P is symmetrised after each row, so
-it stays symmetric positive definite over arbitrarily long runs. A disc whose rate is not steady
-(spin-up, reversal) or whose reading saturates is skipped; when it is used again its DC variance
-is reset (the DC level jumps at a reversal).
+The forward filter steps once per block as the samples arrive; each estimate at an instant t
+comes once the blocks up to t + `lag_s` are in, from a Rauch-Tung-Striebel pass back from the
+last of them (lag 0: the filtered state carried forward to t, causal). So it uses exactly the
+samples up to t + lag, whatever the chunking. The sensor noise comes from the first
+`noise_warmup_s` of data (or `noise_var_m2_s4`), the jerk density from maximum likelihood on the
+first `tune_span_s` (so the first estimates come after that warm-up) and again on the latest
+`tune_span_s` every `retune_s`; at-rest stretches are found as they end their first
+`rest_window_s`, and spin reversals fix the biases by themselves.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
 from .base import Estimator
-from .common import RateParams, ValidityParams
 from .estimates import Estimates
-from .features import FeatureStream, end_rows
-from .flags import Invalid, bit
 from .grid import OutputGrid
 from .params import param
-from .rate import RateFromDC
 from .spec import ChartStyle, MethodSpec
-from .trig import sincos
+from .statespace.blockstats import Blocks, BlockStream
+from .statespace.engine import JERK_DEFAULT, FilterState, Model, noise_variance, run_forward, tune
+from .statespace.output import consistency_ratio, hermite, inconsistent, make_estimates
+from .statespace.passes import fixed_lag
+from .statespace.params import StateSpaceParams
+from .statespace.rest import constant_fit_stats, window_test
 
-_GAP = np.uint32(Invalid.GAP)
-_SAT = np.uint32(Invalid.SATURATED)
-_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
-_REV = np.uint32(Invalid.REVERSING)
-_STOP = np.uint32(Invalid.DISC_STOPPED)
-NX = 6
-"""States without the 2 theta terms: A_x, A_y, A_z, D_X, D_Y, D_Z."""
-NX_2W = 12
-"""With them: then C_X, S_X, C_Y, S_Y, C_Z, S_Z (each disc's cos 2 theta and sin 2 theta terms)."""
+NOISE_FALLBACK_M2_S4 = 1e-4
+NOISE_FLOOR_M2_S4 = 1e-10
+BASELINE_S = 2.0
+"""The consistency test compares with the fit's typical level over about this long before."""
+MAX_STEP_BLOCKS = 256
+"""A long input is filtered and emitted this many blocks at a time, so the history stays short."""
+CHECK_BLOCKS = 16
+"""The filter checks whether to retune every this many blocks (counted from the first)."""
+RETUNE_MISFIT = 3.0
+"""A step whose readings fit this many times worse than just after the last tuning retunes."""
+EMIT_S = 0.02
+"""New blocks are filtered and estimates emitted once this much data has come in (fewer, larger
+steps cost less per sample; the estimates themselves do not depend on it)."""
 
 
 @dataclass(frozen=True)
-class KalmanParams(ValidityParams, RateParams):
-    rate_hz: float = param(100.0, "output rate (estimates per second)", gt=0)
-    accel_process_noise: float = param(
-        0.3, "random-walk intensity of the body acceleration, m/s^2/sqrt(s) (sets the bandwidth)", gt=0)
-    bias_process_noise: float = param(
-        0.01, "random-walk intensity of each disc's DC level, m/s^2/sqrt(s)", gt=0)
-    noise_var_m2_s4: float = param(0.01, "accelerometer white-noise variance per sample, (m/s^2)^2", gt=0)
-    max_accel_std_m_s2: float = param(
-        0.1, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
-    max_dc_std_m_s2: float = param(
-        0.01, "a DC level whose posterior standard deviation exceeds this gives no rate", gt=0)
-    steady_turns: float = param(
-        1.0, "time constant, in turns, of the reference a disc's rate is compared with for steadiness", gt=0)
-    initial_var_m2_s4: float = param(100.0, "initial variance of every state, (m/s^2)^2", gt=0)
-    harmonics_2w: bool = param(
-        False, "also estimate each disc's cos 2 theta and sin 2 theta terms (cross-axis body rates: "
-               "r (O_p^2 - O_q^2) / 2 and r O_p O_q) as states; without them a body rate of a few rad/s "
-               "about two axes leaks into the acceleration (half the speed; the rate from spin reversal "
-               "gets noisier)")
-    harmonic_process_noise: float = param(
-        0.01, "random-walk intensity of each 2 theta term, m/s^2/sqrt(s)", gt=0)
+class KalmanParams(StateSpaceParams):
+    lag_s: float = param(
+        0.05, "each estimate uses the samples up to this long after its instant (fixed-lag smoothing; "
+              "0: the filter alone, causal)", ge=0, le=10)
+    noise_warmup_s: float = param(
+        1.0, "the noise variance is estimated from this much data before the first estimate (unless "
+             "noise_var_m2_s4 is given)", gt=0)
+    tune_span_s: float = param(
+        3.0, "the jerk density is tuned by maximum likelihood on the first this many seconds before the "
+             "first estimate, then again on the latest this many seconds every retune_s (unless "
+             "jerk_density is given)", gt=0)
+    retune_s: float = param(30.0, "how often the jerk density is tuned again (0: never)", ge=0)
 
 
-@numba.njit(cache=True)
-def _record(o, x, p, w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate):
-    for a in range(out_x.shape[1]):
-        out_x[o, a] = x[a]
-        out_var[o, a] = p[a, a]
-    for d in range(3):
-        out_w[o, d] = w[d]
-        out_used[o, d] = used[d]
-        out_gate[o, d] = gate[d] == 1
-        used[d] = False
-    out_flags[o] = flags[0]
-    flags[0] = 0
+class _History:
+    """The filtered blocks still needed: their times, states, covariances and block data."""
 
+    FIELDS = ("t_s", "x", "p", "nis", "count", "saturated", "gap_before", "rate_rad_s", "rate_dot_rad_s2",
+              "rest_stats")
 
-@numba.njit(cache=True)
-def filter_rows(t, accel, angle, rate, gapc, sat_level, radius, qa, qb, qh, noise_var, min_rate, tol,
-                steady_turns, reset_var, x, p, sf, w_ref, gate, last_sign, last_w, flags, used, gap_prev,
-                out_rows, out_x, out_var, out_w, out_flags, out_used, out_gate):
-    """Filter new rows; record the state after row out_rows[k] (-1: before the first new row).
+    def __init__(self):
+        self.t_s = np.empty(0)
+        self.x = np.empty((0, 18))
+        self.p = np.empty((0, 18, 18))
+        self.nis = np.empty((0, 3))
+        self.count = np.empty((0, 3), np.int64)
+        self.saturated = np.empty((0, 3), np.int64)
+        self.gap_before = np.empty(0, bool)
+        self.rate_rad_s = np.empty((0, 3))
+        self.rate_dot_rad_s2 = np.empty((0, 3))
+        self.rest_stats = np.empty((0, 3, 22))
 
-    Carried state: x (nx,), p (nx, nx) with nx = NX, or NX_2W with the 2 theta terms (states 6 + 2d,
-    7 + 2d of disc d), sf = [started, t_prev], w_ref, gate, last_sign, last_w (3,), flags (1,) and
-    used (3,) accumulated since the last record, gap_prev (1,).
-    """
-    nx = x.shape[0]
-    h2 = nx == NX_2W
-    u = np.zeros(nx)
-    k = np.zeros(nx)
-    mh = np.zeros(nx)
-    m = np.zeros((nx, nx))
-    o = 0
-    n_out = out_rows.shape[0]
-    while o < n_out and out_rows[o] < 0:
-        _record(o, x, p, last_w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate)
-        o += 1
-    for i in range(t.shape[0]):
-        dt = t[i] - sf[1] if sf[0] else 0.0
-        if dt > 0.0:
-            for a in range(3):
-                p[a, a] += qa * qa * dt
-                p[3 + a, 3 + a] += qb * qb * dt
-            for a in range(NX, nx):
-                p[a, a] += qh * qh * dt
-        if gapc[i] != gap_prev[0]:
-            flags[0] |= _GAP
-            gap_prev[0] = gapc[i]
-        for d in range(3):
-            w = rate[i, d]
-            last_w[d] = w
-            if not sf[0]:
-                w_ref[d] = w
-            elif dt > 0.0:
-                alpha = min(1.0, dt * abs(w) / (2.0 * math.pi * steady_turns))
-                w_ref[d] += alpha * (w - w_ref[d])
-            sgn = 1 if w > 0 else -1
-            if not (abs(w) >= min_rate):
-                flags[0] |= _STOP
-                gate[d] = 0
-                continue
-            if abs(w - w_ref[d]) > tol * abs(w):
-                flags[0] |= _REV if (last_sign[d] != 0 and sgn != last_sign[d]) else _SPEED
-                gate[d] = 0
-                continue
-            if abs(accel[i, d]) >= sat_level:
-                flags[0] |= _SAT
-                continue
-            if gate[d] == 0 and last_sign[d] != 0:
-                for a in range(nx):
-                    p[3 + d, a] = 0.0
-                    p[a, 3 + d] = 0.0
-                p[3 + d, 3 + d] = reset_var
-            gate[d] = 1
-            last_sign[d] = sgn
-            used[d] = True
-            s1, c1 = sincos(angle[i, d])
-            ip, iq, idc = (d + 1) % 3, (d + 2) % 3, 3 + d
-            ic2, is2 = NX + 2 * d, NX + 2 * d + 1  # used only with the 2 theta terms
-            c2 = (c1 - s1) * (c1 + s1) if h2 else 0.0
-            s2 = 2.0 * c1 * s1 if h2 else 0.0
-            z = accel[i, d] + radius[d] * w * w
-            for a in range(nx):
-                u[a] = p[a, ip] * c1 + p[a, iq] * s1 + p[a, idc]
-                if h2:
-                    u[a] += p[a, ic2] * c2 + p[a, is2] * s2
-            s = u[ip] * c1 + u[iq] * s1 + u[idc] + noise_var
-            innov = z - (x[ip] * c1 + x[iq] * s1 + x[idc])
-            if h2:
-                s += u[ic2] * c2 + u[is2] * s2
-                innov -= x[ic2] * c2 + x[is2] * s2
-            for a in range(nx):
-                k[a] = u[a] / s
-                x[a] += k[a] * innov
-            # Joseph form: m = (I - k h^T) p; p = m (I - k h^T)^T + R k k^T
-            for a in range(nx):
-                for b in range(nx):
-                    m[a, b] = p[a, b] - k[a] * u[b]
-            for a in range(nx):
-                mh[a] = m[a, ip] * c1 + m[a, iq] * s1 + m[a, idc]
-                if h2:
-                    mh[a] += m[a, ic2] * c2 + m[a, is2] * s2
-            for a in range(nx):
-                for b in range(nx):
-                    p[a, b] = m[a, b] - mh[a] * k[b] + noise_var * k[a] * k[b]
-        for a in range(nx):
-            for b in range(a):
-                v = 0.5 * (p[a, b] + p[b, a])
-                p[a, b] = v
-                p[b, a] = v
-        sf[0] = 1.0
-        sf[1] = t[i]
-        while o < n_out and out_rows[o] == i:
-            _record(o, x, p, last_w, flags, used, gate, out_x, out_var, out_w, out_flags, out_used, out_gate)
-            o += 1
+    def append(self, **parts) -> None:
+        for name in self.FIELDS:
+            setattr(self, name, np.concatenate([getattr(self, name), parts[name]]))
+
+    def drop_before(self, k: int) -> None:
+        if k > 0:
+            for name in self.FIELDS:
+                setattr(self, name, getattr(self, name)[k:])
 
 
 class KalmanEstimator(Estimator):
     name = "kalman"
 
     def __init__(self, rig: RigInfo, params: KalmanParams):
-        self.params = params
         self.rig = rig
-        self.radius = np.asarray(rig.radius_m, np.float64)
+        self.params = params
         self._gap_s = params.gap_s(rig)
-        self._features = FeatureStream(params.saturation_level_m_s2(rig), self._gap_s)
+        self._stream = BlockStream(rig.radius_m, params.saturation_level_m_s2(rig), params.block_s, self._gap_s)
         self._grid = OutputGrid(params.rate_hz)
-        self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
-        nx = NX_2W if params.harmonics_2w else NX
-        self.x = np.zeros(nx)
-        self.p = np.eye(nx) * params.initial_var_m2_s4
-        self._sf = np.zeros(2)
-        self._w_ref = np.zeros(3)
-        self._gate = np.zeros(3, np.int64)
-        self._last_sign = np.zeros(3, np.int64)
-        self._last_w = np.full(3, np.nan)
-        self._flags = np.zeros(1, np.uint32)
-        self._used = np.zeros(3, np.bool_)
-        self._gap_prev = np.zeros(1, np.int64)
-        self._t_prev = math.nan
+        self._pending: list[Blocks] = []
+        self._model: Model | None = None
+        self._state: FilterState | None = None
+        self._hist = _History()
+        self._level = math.nan
+        self._any_rate = False
+        self._t_first: float | None = None
+        self._next_tune_s = math.inf
+        self._count = 0
+        self._tuned_at = -math.inf
+        self._misfit_tuned = math.inf
+        self._recent: deque[tuple[Blocks, np.ndarray]] = deque()
+        self.tuning: dict[str, float] = {}
 
     @property
-    def covariance(self) -> np.ndarray:
-        """The current state covariance (6 x 6: A_x, A_y, A_z, D_X, D_Y, D_Z; 12 x 12 with the 2 theta
-        terms C_X, S_X, C_Y, S_Y, C_Z, S_Z after them)."""
-        return self.p.copy()
+    def model(self) -> Model | None:
+        """The model once the noise is known (None during the warm-up)."""
+        return self._model
 
     def update(self, batch: SampleBatch) -> Estimates:
-        n = len(batch)
-        if not n:
-            return Estimates.empty()
-        pr = self.params
-        _, _, gapc, _ = self._features.compute(batch)
-        t = np.ascontiguousarray(batch.t_s, np.float64)
-        t_out = self._grid.take(float(t[0]) if math.isnan(self._t_prev) else None, float(t[-1]))
-        e = end_rows(t, t_out)
-        m = len(t_out)
-        nx = len(self.x)
-        out_x, out_var = np.empty((m, nx)), np.empty((m, nx))
-        out_w, out_flags, out_used = np.empty((m, 3)), np.zeros(m, np.uint32), np.zeros((m, 3), np.bool_)
-        out_gate = np.zeros((m, 3), np.bool_)
-        t_end = np.where(e >= 0, t[np.maximum(e, 0)], self._t_prev)
-        filter_rows(t, np.ascontiguousarray(batch.accel_m_s2, np.float64),
-                    np.ascontiguousarray(batch.angle_rad, np.float64),
-                    np.ascontiguousarray(batch.disc_rate_rad_s, np.float64), gapc,
-                    pr.saturation_level_m_s2(self.rig), self.radius, pr.accel_process_noise,
-                    pr.bias_process_noise, pr.harmonic_process_noise, pr.noise_var_m2_s4, pr.min_rate_rad_s, pr.rate_tolerance,
-                    pr.steady_turns, pr.initial_var_m2_s4, self.x, self.p, self._sf, self._w_ref, self._gate,
-                    self._last_sign, self._last_w, self._flags, self._used, self._gap_prev,
-                    e.astype(np.int64), out_x, out_var, out_w, out_flags, out_used, out_gate)
-        self._t_prev = float(t[-1])
-        return self._estimates(t_out, t_end, out_x, out_var, out_w, out_flags, out_used, out_gate)
+        if len(batch) and self._t_first is None:
+            self._t_first = float(batch.t_s[0])
+        return self._advance(self._stream.push(batch), final=False)
 
     def finish(self) -> Estimates:
-        return Estimates.empty()
+        est = self._advance(self._stream.flush(), final=True)
+        if not self._any_rate and self._t_first is not None:
+            self.notices.append(
+                "no rate: no at-rest stretch (>= %g s) and no spin reversal fixed the biases in this run; "
+                "record one, or spin-reverse the discs (rig acquire --reversal-period)" % self.params.rest_window_s)
+        return est
 
-    def _estimates(self, t_out, t_end, x, var, w, flags, used, gate) -> Estimates:
-        pr = self.params
-        reason = flags.copy()
-        in_gap = t_out - t_end > self._gap_s
-        reason[in_gap] |= bit(Invalid.GAP)
-        accel = x[:, :3].copy()
-        axis_seen = used[:, [2, 0, 1]] | used[:, [1, 2, 0]]
-        conv = var[:, :3] <= pr.max_accel_std_m_s2 ** 2
-        reason[~conv.all(axis=1)] |= bit(Invalid.NOT_CONVERGED)
-        # an axis unseen with no flag from the interval's samples: the interval had no sample (output
-        # faster than the sampling, e.g. quarter-turn triggered samples)
-        reason[~axis_seen.all(axis=1) & (flags == 0)] |= bit(Invalid.TOO_FEW_SAMPLES)
-        accel[~(conv & axis_seen) | in_gap[:, None]] = np.nan
-        dc = x[:, 3:6] - self.radius * w * w
-        dc_ok = gate & used & (var[:, 3:6] <= pr.max_dc_std_m_s2 ** 2) & ~in_gap[:, None]
-        dc[~dc_ok] = np.nan
-        omega, rate_reason = self._rate.process(t_end, dc, w, dc_ok, var[:, 3:6])
-        return Estimates(t_end, accel, omega, np.isfinite(accel).all(axis=1), reason | rate_reason, dc)
+    # --- the pipeline --------------------------------------------------------------------
+    def _advance(self, blocks: Blocks, final: bool) -> Estimates:
+        if len(blocks):
+            self._pending.append(blocks)
+        if self._model is None and not self._start(final):
+            return Estimates.empty()
+        if not final and (not self._pending or self._pending[-1].t_s[-1] - self._pending[0].t_s[0] < EMIT_S):
+            return Estimates.empty()
+        blocks = Blocks.concat(self._pending) if self._pending else Blocks(0)
+        self._pending = []
+        parts = []
+        for start in range(0, max(len(blocks), 1), MAX_STEP_BLOCKS):  # keeps the history short
+            last = start + MAX_STEP_BLOCKS >= len(blocks)
+            self._filter(blocks.sub(slice(start, start + MAX_STEP_BLOCKS)))
+            parts.append(self._emit(final and last))
+        return Estimates.concat(parts)
+
+    def _start(self, final: bool) -> bool:
+        """Build the model once the warm-up's blocks are in (or at the end of a short stream): the
+        noise from the first noise_warmup_s, the jerk density from the first tune_span_s."""
+        p = self.params
+        if not self._pending:
+            return False
+        warm = Blocks.concat(self._pending)
+        need = max(p.noise_warmup_s if p.noise_var_m2_s4 is None else 0.0,
+                   p.tune_span_s if p.jerk_density is None else 0.0)
+        if warm.t_s[-1] - warm.t_s[0] < need and not final:
+            return False
+        t0 = warm.t_s[0]
+        if p.noise_var_m2_s4 is not None:
+            var = np.full(3, p.noise_var_m2_s4)
+        else:  # the blocks of the first noise_warmup_s exactly, however the stream was chunked
+            var = noise_variance(warm.sub(slice(0, int(np.searchsorted(warm.t_s, t0 + p.noise_warmup_s)))))
+            var = np.maximum(np.where(np.isfinite(var), var, NOISE_FALLBACK_M2_S4), NOISE_FLOOR_M2_S4)
+        self._model = Model.build(self.rig, p, var, p.jerk_density or JERK_DEFAULT, p.angular_jerk_density)
+        self._state = FilterState.start(self._model)
+        if p.jerk_density is None:
+            first = warm.sub(slice(0, int(np.searchsorted(warm.t_s, t0 + p.tune_span_s))))
+            self._retune(first, self._rest(first, constant_fit_stats(first)))
+            self._next_tune_s = t0 + p.tune_span_s + p.retune_s if p.retune_s > 0 else math.inf
+        return True
+
+    def _filter(self, blocks: Blocks) -> None:
+        """Filter new blocks in steps of CHECK_BLOCKS (counted from the stream's first block); after
+        a step, tune the jerk density again on the latest tune_span_s when a retuning is due
+        (every retune_s) or when the model fits the readings markedly worse than when it was last
+        tuned (the motion changed). The state carries over."""
+        while len(blocks):
+            n = CHECK_BLOCKS - self._count % CHECK_BLOCKS
+            step = blocks.sub(slice(0, n))
+            blocks = blocks.sub(slice(n, len(blocks)))
+            misfit = self._filter_part(step)
+            self._count += len(step)
+            if not math.isfinite(self._next_tune_s) or self._count % CHECK_BLOCKS:
+                continue
+            t = float(step.t_s[-1])
+            worse = misfit > RETUNE_MISFIT * self._misfit_tuned and t - self._tuned_at >= 0.5 * self.params.tune_span_s
+            if t >= self._next_tune_s or worse:
+                recent = Blocks.concat([b for b, _ in self._recent])
+                self._retune(recent, np.concatenate([r for _, r in self._recent]))
+                self._next_tune_s = t + self.params.retune_s
+                self._misfit_tuned = math.inf  # set by the next step
+
+    def _retune(self, blocks: Blocks, rest: np.ndarray) -> None:
+        p = self.params
+        jerk = tune(self.rig, p, self._model.var, blocks, rest, xatol=0.2, maxiter=10)
+        self._model = Model.build(self.rig, p, self._model.var, jerk, p.angular_jerk_density)
+        self._tuned_at = float(blocks.t_s[-1]) if len(blocks) else -math.inf
+        self.tuning = {"jerk_density": jerk, "tuned_at_s": self._tuned_at, "retunings": self.tuning.get("retunings", -1) + 1}
+
+    def _filter_part(self, blocks: Blocks) -> float:
+        """Filter blocks; returns their misfit (normalised innovations per sample)."""
+        if len(blocks) == 0:
+            return 1.0
+        h = self._hist
+        stats = constant_fit_stats(blocks)
+        rest = self._rest(blocks, stats) if self.params.rest else np.zeros(len(blocks), bool)
+        if math.isfinite(self._next_tune_s):  # the latest tune_span_s, for the next retuning
+            self._recent.append((blocks, rest))
+            while len(self._recent) > 1 and self._recent[1][0].t_s[0] <= blocks.t_s[-1] - self.params.tune_span_s:
+                self._recent.popleft()
+        f = run_forward(self._model, blocks, rest, self._state)
+        used = np.isfinite(f.nis)
+        misfit = float(np.nansum(f.nis) / max(1, blocks.count[used].sum()))
+        if not math.isfinite(self._misfit_tuned):
+            self._misfit_tuned = max(misfit, 1.0)
+        h.append(t_s=blocks.t_s, x=f.x, p=f.p, nis=f.nis, count=blocks.count, saturated=blocks.saturated,
+                 gap_before=blocks.gap_before, rate_rad_s=blocks.rate_rad_s,
+                 rate_dot_rad_s2=blocks.rate_dot_rad_s2, rest_stats=stats)
+        return misfit
+
+    def _rest(self, blocks: Blocks, stats: np.ndarray) -> np.ndarray:
+        """At rest: the window of rest_window_s ending at each new block passes the rest test."""
+        h, p = self._hist, self.params
+        t = np.concatenate([h.t_s, blocks.t_s])
+        s = np.concatenate([h.rest_stats, stats])
+        gaps = np.cumsum(np.concatenate([h.gap_before, blocks.gap_before]))
+        csum = np.concatenate([np.zeros((1,) + s.shape[1:]), np.cumsum(s, axis=0)])
+        new = np.arange(len(h.t_s), len(t))
+        starts = np.searchsorted(t, t[new] - p.rest_window_s, side="right")
+        full = (t[new] - t[np.maximum(starts - 1, 0)] >= p.rest_window_s) & (starts > 0)
+        out = np.zeros(len(new), bool)
+        if full.any():
+            sums = csum[new[full] + 1] - csum[starts[full]]
+            same = gaps[new[full]] == gaps[starts[full]]
+            out[full] = window_test(sums, self._model.var, p.rest_vibration_m_s2) & same
+        return out
+
+    def _emit(self, final: bool) -> Estimates:
+        h, p, model = self._hist, self.params, self._model
+        if len(h.t_s) == 0:
+            return Estimates.empty()
+        limit = h.t_s[-1] if final else h.t_s[-1] - p.lag_s - 1e-9
+        t = self._grid.take(float(h.t_s[0]), float(limit)) if limit >= h.t_s[0] else np.empty(0)
+        t = t[t >= h.t_s[0]]
+        if len(t) == 0:
+            return Estimates.empty()
+        last = len(h.t_s) - 1
+        j = np.minimum(np.searchsorted(h.t_s, t + p.lag_s, side="right") - 1, last)
+        k = np.clip(np.searchsorted(h.t_s, t, side="right") - 1, 0, last)
+        k1 = np.where(j > k, k + 1, k)
+        m = len(t)
+        xk, xk1, pk, pk1 = np.empty((m, 18)), np.empty((m, 18)), np.empty((m, 18)), np.empty((m, 18))
+        fixed_lag(h.t_s, h.x, h.p, j, k, t, model.tau_v, model.tau_d, model.q_v, model.q_d, xk, xk1, pk, pk1)
+        ahead = j <= k  # predicted to t already
+        xt, std = hermite(np.where(ahead, t, h.t_s[k]), np.where(ahead, t, h.t_s[k1]), xk, xk1, pk, pk1, t,
+                          model.inv_tau_om)
+        ratio, samples = consistency_ratio(h.nis, h.count, h.t_s, t, p.consistency_window_s, last=j)
+        bad = inconsistent(ratio, samples, self._baselines(ratio), p.consistency_factor)
+        est = make_estimates(t, xt, std, k, h.t_s, h.gap_before, h.saturated, h.count, h.rate_rad_s,
+                             h.rate_dot_rad_s2, model.radius, bad, p, self._gap_s, k1=k1)
+        self._any_rate = self._any_rate or bool(np.isfinite(est.omega_rad_s).any())
+        keep_from = t[-1] - max(p.consistency_window_s, p.rest_window_s) - 2 * p.block_s
+        h.drop_before(int(np.searchsorted(h.t_s, keep_from)) - 1)
+        return est
+
+    def _baselines(self, ratio: np.ndarray) -> np.ndarray:
+        """Each estimate's typical fit level: a geometric moving average, over about BASELINE_S,
+        of the finite ratios before it (its own where there is none yet)."""
+        fin = np.isfinite(ratio) & (ratio > 0)
+        log_r = np.log(np.where(fin, ratio, 1.0))
+        a = 1.0 / (BASELINE_S * self.params.rate_hz)
+        out = np.empty(len(ratio))
+        level = self._level
+        for i in range(len(ratio)):  # a few estimates per call
+            out[i] = math.exp(level) if math.isfinite(level) else (ratio[i] if fin[i] else 1.0)
+            if fin[i]:
+                level = log_r[i] if not math.isfinite(level) else level + a * (log_r[i] - level)
+        self._level = level
+        return out
 
 
 SPEC = MethodSpec(
     name="kalman", estimator=KalmanEstimator, params=KalmanParams,
-    summary="state-space filter over every sample: body acceleration and each disc's DC level as "
-            "random walks, Joseph-form updates",
+    summary="the rig's state-space model (as smoother) run live: forward filter with fixed-lag smoothing "
+            "(lag_s), every sample, the readings' exact kinematics",
     style=ChartStyle("^", "tab:green"))

@@ -39,7 +39,7 @@ BASELINE_S = 1.0
 @dataclass(frozen=True)
 class SmootherParams(StateSpaceParams):
     tune_span_s: float = param(
-        15.0, "the maximum-likelihood tuning runs on the busiest stretch of this length", gt=0)
+        8.0, "the maximum-likelihood tuning runs on the busiest stretch of this length", gt=0)
 
 
 class SmootherEstimator(Estimator):

@@ -167,7 +167,7 @@ def test_rate_from_dc_with_spin_reversal_needs_no_calibration():
 
 
 def test_method_registry_and_parameters():
-    assert method_names() == ["quarter-turn", "strapdown", "demod", "kalman"]
+    assert method_names() == ["quarter-turn", "strapdown", "demod", "kalman", "smoother"]
     infos = {m.name: m for m in list_methods()}
     demod = {p.name: p for p in infos["demod"].params}
     assert demod["window_turns"].default == 4 and demod["window_turns"].type_name == "int"
@@ -182,7 +182,8 @@ def test_method_registry_and_parameters():
     ("demod", {"window": 3}, ["unknown parameter", "'window'", "window_turns"]),
     ("demod", {"window_turns": 0}, ["window_turns=0", ">= 1"]),
     ("demod", {"window_turns": "four"}, ["window_turns", "integer"]),
-    ("kalman", {"accel_process_noise": -1.0}, ["accel_process_noise", "> 0"]),
+    ("kalman", {"lag_s": -1.0}, ["lag_s", ">= 0"]),
+    ("smoother", {"jerk_density": 0}, ["jerk_density", "> 0"]),
     ("strapdown", {"rate_hz": "nan"}, ["rate_hz", "finite"]),
     ("quarter-turn", {"reversal": "maybe"}, ["reversal", "true or false"]),
 ])

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator import Inputs, Invalid, method_spec, method_specs
+from estimator import Inputs, Invalid, method_specs
 from estimator_support import run, simulate, simulate_modified, truth_at
 from rigcore.batch import SampleBatch
 
@@ -80,16 +80,14 @@ def test_a_stopped_disc_is_flagged_and_its_axes_come_from_the_other_discs(method
 
 @pytest.mark.parametrize("method", METHODS)
 def test_spin_up_is_not_at_speed(method):
-    """During spin-up the windowed methods and the live filter give nothing valid (their flags
-    say why); the smoother, whose model holds at any disc rate, knows the biases from what
-    follows and may give valid estimates there, within its tolerance like everywhere."""
+    """During spin-up every estimate says so (the windowed methods give nothing valid there; the
+    state-space methods, whose model holds at any disc rate, may), and every valid estimate is
+    right."""
     rig, block = simulate_modified("white-noise-4k", 6.0, rig={"start_from_rest": True},
                                    discs={"spin_up_tau_s": 0.5}, sensors={"noise_var_m2_s4": 1e-4})
     est = run(method, rig, block.samples)
     early = est.t_s < 0.5
     assert early.any()
-    if method_spec(method).causal:
-        assert not est.valid[early].any()
     assert ((est.reason[early] & (Invalid.NOT_AT_SPEED | Invalid.DISC_STOPPED | Invalid.NOT_CONVERGED
                                   | Invalid.TOO_FEW_SAMPLES)) != 0).all()
     late = est.t_s > 4.0

@@ -19,7 +19,7 @@ def sweep():
 
 
 def test_every_condition_and_method_ran(sweep):
-    expected = sum(len(c.points) for c in conditions(quick=True)) * 4
+    expected = sum(len(c.points) for c in conditions(quick=True)) * len(SWEEP_METHODS)
     assert len(sweep) == expected
 
 

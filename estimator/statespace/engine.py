@@ -21,6 +21,8 @@ JERK_DEFAULT = 300.0
 flights and the real record gives 300-700 (docs/estimators.md)."""
 DRIFT_TIME_CONSTANT_S = 100.0
 BIAS_TIME_CONSTANT_S = 1000.0
+NOISE_BLOCKS = 2000
+"""The noise variance comes from about this many blocks spread over the record."""
 JERK_MIN, JERK_MAX = 1.0, 1e5
 """The range the tuning searches."""
 REST_RATE_VAR = 1e-4
@@ -126,6 +128,7 @@ def noise_variance(blocks: Blocks) -> np.ndarray:
     (the basis is nearly degenerate over a short arc). NaN for a disc with too few samples."""
     n = blocks.count
     ok = n >= 2 * NB
+    ok[np.arange(len(n)) % max(1, len(n) // NOISE_BLOCKS) != 0] = False  # an even sample is enough
     out = np.full(3, np.nan)
     for d in range(3):
         sel = ok[:, d]
@@ -145,9 +148,11 @@ def noise_variance(blocks: Blocks) -> np.ndarray:
     return out
 
 
-def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray) -> float:
+def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray,
+         xatol: float = 0.1, maxiter: int = 20) -> float:
     """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
-    scalar search over its logarithm on the innovations' log-likelihood of the forward filter."""
+    scalar search over its logarithm (to within xatol, at most maxiter filter passes) on the
+    innovations' log-likelihood of the forward filter."""
     from scipy.optimize import minimize_scalar  # imported here: only the offline tuning needs it
 
     if len(blocks) < 10:
@@ -159,7 +164,7 @@ def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, res
         return -f.loglik if math.isfinite(f.loglik) else 1e300
 
     res = minimize_scalar(cost, bounds=(math.log(JERK_MIN), math.log(JERK_MAX)), method="bounded",
-                          options={"xatol": 0.05, "maxiter": 30})
+                          options={"xatol": xatol, "maxiter": maxiter})
     return math.exp(float(res.x))
 
 

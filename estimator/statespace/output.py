@@ -14,40 +14,52 @@ _VALUE = np.r_[F:F + 3, OM:OM + 3, B:B + 3]
 _DERIV = np.r_[FD:FD + 3, OM + 3:OM + 6, BD:BD + 3]
 
 
-def interpolate(t_b: np.ndarray, x: np.ndarray, p: np.ndarray, t: np.ndarray, inv_tau_om: float):
-    """(state (M, NX), standard deviation (M, NX), index k of the block at or before each t) at the
-    instants t from the states at the block instants t_b. Values follow a cubic Hermite curve
-    through the two neighbouring blocks' values and derivatives; past the last block (or before
-    the first) they are extrapolated along the derivative."""
-    k = np.clip(np.searchsorted(t_b, t, side="right") - 1, 0, len(t_b) - 1)
-    k1 = np.minimum(k + 1, len(t_b) - 1)
-    deriv = x[:, _DERIV].copy()
-    deriv[:, 3:6] -= inv_tau_om * x[:, OM:OM + 3]  # dOmega/dt = alpha - Omega / tau
+def hermite(t0: np.ndarray, t1: np.ndarray, x0: np.ndarray, x1: np.ndarray, var0: np.ndarray,
+            var1: np.ndarray, t: np.ndarray, inv_tau_om: float):
+    """(state (M, NX), standard deviation (M, NX)) at the instants t from the states x0 at t0 and
+    x1 at t1 around each (with their covariance diagonals). Values follow a cubic Hermite curve
+    through the two values and derivatives (dOmega/dt = alpha - Omega / tau); where t1 == t0 (past
+    the last block) they are carried along the derivative."""
+    d0, d1 = x0[:, _DERIV].copy(), x1[:, _DERIV].copy()
+    d0[:, 3:6] -= inv_tau_om * x0[:, OM:OM + 3]
+    d1[:, 3:6] -= inv_tau_om * x1[:, OM:OM + 3]
     out = np.empty((len(t), NX))
-    inside = k1 > k
-    span = np.where(inside, t_b[k1] - t_b[k], 1.0)
-    s = np.where(inside, (t - t_b[k]) / span, 0.0)[:, None]
+    inside = t1 > t0
+    span = np.where(inside, t1 - t0, 1.0)
+    s = np.where(inside, (t - t0) / span, 0.0)[:, None]
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     sp = span[:, None]
-    herm = h00 * x[k][:, _VALUE] + h10 * sp * deriv[k] + h01 * x[k1][:, _VALUE] + h11 * sp * deriv[k1]
-    extra = x[k][:, _VALUE] + (t - t_b[k])[:, None] * deriv[k]
-    out[:, _VALUE] = np.where(inside[:, None], herm, extra)
-    lin = (1.0 - s) * x[k][:, _DERIV] + s * x[k1][:, _DERIV]
-    out[:, _DERIV] = np.where(inside[:, None], lin, x[k][:, _DERIV])
-    sd = np.sqrt(np.maximum(np.diagonal(p, axis1=1, axis2=2), 0.0))
-    std = np.where(inside[:, None], (1.0 - s) * sd[k] + s * sd[k1], sd[k])
-    return out, std, k
+    herm = h00 * x0[:, _VALUE] + h10 * sp * d0 + h01 * x1[:, _VALUE] + h11 * sp * d1
+    carried = x0[:, _VALUE] + (t - t0)[:, None] * d0
+    out[:, _VALUE] = np.where(inside[:, None], herm, carried)
+    out[:, _DERIV] = np.where(inside[:, None], (1.0 - s) * x0[:, _DERIV] + s * x1[:, _DERIV], x0[:, _DERIV])
+    sd0, sd1 = np.sqrt(np.maximum(var0, 0.0)), np.sqrt(np.maximum(var1, 0.0))
+    return out, np.where(inside[:, None], (1.0 - s) * sd0 + s * sd1, sd0)
+
+
+def interpolate(t_b: np.ndarray, x: np.ndarray, p: np.ndarray, t: np.ndarray, inv_tau_om: float):
+    """(state, standard deviation, index k of the block at or before each t) at the instants t
+    from the states and covariances at the block instants t_b (see `hermite`)."""
+    k = np.clip(np.searchsorted(t_b, t, side="right") - 1, 0, len(t_b) - 1)
+    k1 = np.minimum(k + 1, len(t_b) - 1)
+    var = np.diagonal(p, axis1=1, axis2=2)
+    xt, std = hermite(t_b[k], t_b[k1], x[k], x[k1], var[k], var[k1], t, inv_tau_om)
+    return xt, std, k
 
 
 def consistency_ratio(nis: np.ndarray, count: np.ndarray, t_b: np.ndarray, t: np.ndarray,
-                      window_s: float) -> tuple[np.ndarray, np.ndarray]:
+                      window_s: float, last: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(ratio, samples): the summed normalised innovations over the summed sample count of the
-    blocks within window_s / 2 of each instant t (1 on average where the model fits)."""
+    blocks within window_s / 2 of each instant t (1 on average where the model fits); with `last`,
+    only blocks up to index last[i] count for instant i (what a fixed-lag estimate has seen)."""
     v = np.nan_to_num(nis).sum(axis=1)
     n = np.where(np.isfinite(nis), count, 0).sum(axis=1).astype(float)
     cv, cn = np.concatenate([[0.0], np.cumsum(v)]), np.concatenate([[0.0], np.cumsum(n)])
     lo = np.searchsorted(t_b, t - 0.5 * window_s, side="left")
     hi = np.searchsorted(t_b, t + 0.5 * window_s, side="right")
+    if last is not None:
+        hi = np.minimum(hi, last + 1)
+        lo = np.minimum(lo, hi)
     ns = cn[hi] - cn[lo]
     return np.where(ns > 0, (cv[hi] - cv[lo]) / np.maximum(ns, 1.0), np.nan), ns
 
@@ -81,18 +93,21 @@ def dc_levels(xt: np.ndarray, rate_rad_s: np.ndarray, radius: np.ndarray) -> np.
 def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray, t_b: np.ndarray,
                    gap_before: np.ndarray, saturated: np.ndarray, count: np.ndarray, rate_rad_s: np.ndarray,
                    rate_dot_rad_s2: np.ndarray, radius: np.ndarray,
-                   bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float) -> Estimates:
+                   bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float,
+                   k1: np.ndarray | None = None) -> Estimates:
     """Estimates with their flags: NaN acceleration on an axis whose standard deviation is above
-    the limit (NOT_CONVERGED), and on every axis in a gap (GAP) or where the model does not fit
+    the limit (NOT_CONVERGED), and on every axis in a gap (GAP: no samples within a block and
+    max_gap_s; lost samples nearby only set the bit) or where the model does not fit
     (INCONSISTENT); NaN rate where the rate is not known to within its limit (UNCALIBRATED).
     DISC_STOPPED (a disc slower than min_rate_rad_s) and NOT_AT_SPEED (a disc's rate changing by
     more than rate_tolerance over a turn) only inform: the model holds at any disc rate and uses
     those readings too, and the posterior says what that leaves known."""
     m = len(t)
     reason = np.zeros(m, np.uint32)
-    k1 = np.minimum(k + 1, len(t_b) - 1)
-    in_gap = (k1 > k) & gap_before[k1] & (t_b[k1] - t_b[k] > params.block_s + gap_s)
-    reason[in_gap] |= bit(Invalid.GAP)
+    k1 = np.minimum(k + 1, len(t_b) - 1) if k1 is None else k1
+    in_gap = np.where(k1 > k, gap_before[k1] & (t_b[k1] - t_b[k] > params.block_s + gap_s),
+                      t - t_b[k] > params.block_s + gap_s)  # or no block after t within reach
+    reason[in_gap | gap_before[k] | gap_before[k1]] |= bit(Invalid.GAP)  # lost samples nearby
     reason[(saturated[k] > 0).any(axis=1) | (saturated[k1] > 0).any(axis=1)] |= bit(Invalid.SATURATED)
     axis_unknown = std[:, F:F + 3] > params.max_accel_std_m_s2  # e.g. seen only by stopped discs
     reason[axis_unknown.any(axis=1)] |= bit(Invalid.NOT_CONVERGED)

@@ -31,7 +31,7 @@ class StateSpaceParams:
     rest_vibration_m_s2: float = param(
         0.02, "RMS vibration of the specific force that still counts as at rest", ge=0)
     max_accel_std_m_s2: float = param(
-        0.05, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
+        0.02, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
     max_rate_std_rad_s: float = param(
         0.02, "a body rate whose posterior standard deviation exceeds this is not output "
               "(UNCALIBRATED: no rest and no spin reversal has fixed the biases)", gt=0)

@@ -11,7 +11,7 @@ from .layout import NB, NX
 from .model import measurement, predict, update_disc, update_zero
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
             var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, out_x, out_p, out_nis, out_ll):
     """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
@@ -55,7 +55,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True)
 def _cholesky(a):
     """Lower Cholesky factor of a (in place); False if a is not positive definite."""
     n = a.shape[0]
@@ -77,24 +77,30 @@ def _cholesky(a):
     return True
 
 
-@numba.njit(cache=True)
-def backward(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s):
+@numba.njit(cache=True, fastmath=True)
+def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s,
+                  xp, pp, m, ch, ct, dp, tmp):
     """One RTS step: the smoothed state of a block (x_s, p_s) from its filtered state and the
-    smoothed state of the next block, dt later."""
+    smoothed state of the next block, dt later; the rest are scratch (xp (NX,), others (NX, NX))."""
     n = NX
-    xp = x_f.copy()
-    pp = p_f.copy()
-    m = np.empty((n, n))
+    for a in range(n):
+        xp[a] = x_f[a]
+        for b in range(n):
+            pp[a, b] = p_f[a, b]
     predict(xp, pp, dt, tau_v, tau_d, q_v, q_d, m)  # m = Phi P_f
-    ch = pp.copy()
     jitter = 0.0
-    while not _cholesky(ch):
+    while True:
+        for a in range(n):
+            for b in range(n):
+                ch[a, b] = pp[a, b]
+            ch[a, a] += jitter
+        if _cholesky(ch):
+            break
         jitter = 1e-12 * max(1.0, np.trace(pp) / n) if jitter == 0.0 else jitter * 100.0
-        ch = pp.copy()
-        for i in range(n):
-            ch[i, i] += jitter
     # C' = P_p^-1 (Phi P_f): solve with the factor, column by column
-    ct = m.copy()
+    for a in range(n):
+        for b in range(n):
+            ct[a, b] = m[a, b]
     for col in range(n):
         for i in range(n):
             s = ct[i, col]
@@ -106,15 +112,15 @@ def backward(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s)
             for k in range(i + 1, n):
                 s -= ch[k, i] * ct[k, col]
             ct[i, col] = s / ch[i, i]
-    dx = x_s_next - xp
     for a in range(n):
         s = 0.0
         for b in range(n):
-            s += ct[b, a] * dx[b]
+            s += ct[b, a] * (x_s_next[b] - xp[b])
         x_s[a] = x_f[a] + s
-    dp = p_s_next - pp
-    tmp = np.empty((n, n))  # C dp
     for a in range(n):
+        for b in range(n):
+            dp[a, b] = p_s_next[a, b] - pp[a, b]
+    for a in range(n):  # tmp = C dp
         for b in range(n):
             s = 0.0
             for k in range(n):
@@ -130,9 +136,62 @@ def backward(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s)
             p_s[b, a] = v
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True)
 def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
     """RTS over blocks 0..K-1: x_s, p_s start from the last block's filtered (or given) values at
     index K-1 and are filled down to 0."""
+    n = NX
+    xp = np.empty(n)
+    w = np.empty((6, n, n))
     for k in range(t.shape[0] - 2, -1, -1):
-        backward(t[k + 1] - t[k], x_f[k], p_f[k], x_s[k + 1], p_s[k + 1], tau_v, tau_d, q_v, q_d, x_s[k], p_s[k])
+        backward_step(t[k + 1] - t[k], x_f[k], p_f[k], x_s[k + 1], p_s[k + 1], tau_v, tau_d, q_v, q_d,
+                      x_s[k], p_s[k], xp, w[0], w[1], w[2], w[3], w[4], w[5])
+
+
+@numba.njit(cache=True, fastmath=True)
+def fixed_lag(t, x_f, p_f, j_out, k_out, t_out, tau_v, tau_d, q_v, q_d, xk, xk1, pk, pk1):
+    """For each output i: the states at blocks k = k_out[i] and k + 1 smoothed with the blocks up
+    to j = j_out[i] (RTS back from j's filtered state). With j <= k (no block after the output
+    instant yet), both are the filtered state of block j predicted to the instant t_out[i].
+    xk, xk1 (M, NX) states; pk, pk1 (M, NX) the diagonals of their covariances."""
+    n = NX
+    xs = np.empty(n)
+    ps = np.empty((n, n))
+    xs2 = np.empty(n)
+    ps2 = np.empty((n, n))
+    xp = np.empty(n)
+    w = np.empty((6, n, n))
+    for i in range(j_out.shape[0]):
+        j = j_out[i]
+        k = k_out[i]
+        if j <= k:
+            for a in range(n):
+                xs[a] = x_f[j, a]
+                for b in range(n):
+                    ps[a, b] = p_f[j, a, b]
+            if t_out[i] > t[j]:
+                predict(xs, ps, t_out[i] - t[j], tau_v, tau_d, q_v, q_d, w[0])
+            for a in range(n):
+                xk[i, a] = xs[a]
+                xk1[i, a] = xs[a]
+                pk[i, a] = ps[a, a]
+                pk1[i, a] = ps[a, a]
+            continue
+        for a in range(n):
+            xs[a] = x_f[j, a]
+            for b in range(n):
+                ps[a, b] = p_f[j, a, b]
+        for m in range(j - 1, k - 1, -1):
+            if m == k:
+                for a in range(n):
+                    xk1[i, a] = xs[a]
+                    pk1[i, a] = ps[a, a]
+            backward_step(t[m + 1] - t[m], x_f[m], p_f[m], xs, ps, tau_v, tau_d, q_v, q_d, xs2, ps2,
+                          xp, w[0], w[1], w[2], w[3], w[4], w[5])
+            for a in range(n):
+                xs[a] = xs2[a]
+                for b in range(n):
+                    ps[a, b] = ps2[a, b]
+        for a in range(n):
+            xk[i, a] = xs[a]
+            pk[i, a] = ps[a, a]
