@@ -48,6 +48,11 @@ class DemodParams(ValidityParams, RateParams):
               "across the window (keeps dA/dt out of the DC level and so the rate, and a changing DC "
               "level out of A); none: on for windows of 2 turns or more (at 1 turn they cost a factor "
               "of ~20 in variance)")
+    trend_sigmas: float = param(
+        5.0, "the trend terms correct the fit in full where the window resolves a trend at this many "
+             "standard deviations (joint test of the three trend coefficients), not at all below this minus 2, "
+             "in proportion between: a steady scene pays no variance for them; 0: always (plain least squares)",
+        ge=0)
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
     max_lost_fraction: float = param(
@@ -69,6 +74,7 @@ class DemodEstimator(Estimator):
         self.trend = params.trend if params.trend is not None else params.window_turns >= 2
         self._design = lsq.make_design(params.harmonics_2w, self.trend)
         self._src = lsq.term_sources(self._design, params.harmonics_2w)
+        self._n_base = self._design.p - (3 if self.trend else 0)
         self._nbase = len(blocks.base_layout(params.harmonics_2w))
         self.block = blocks.block_rows(rig.odr_hz, rig.max_rate_rad_s)
         n_t = len(self._design.term_k)
@@ -150,7 +156,7 @@ class DemodEstimator(Estimator):
         var = np.empty((m, 3, dz.p))
         ok = np.empty((m, 3), np.bool_)
         lsq.fit(sums, count, dz.gram_coef, dz.gram_idx, dz.rhs_idx, dz.yy_idx, p.noise_var_m2_s4 or 0.0,
-                coef, var, ok)
+                self._n_base, p.trend_sigmas, coef, var, ok)
         flags[usable & ~ok] |= bit(Invalid.TOO_FEW_SAMPLES)
         usable &= ok
         coef[~usable] = np.nan

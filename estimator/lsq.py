@@ -8,6 +8,8 @@ Basis at the measured angle theta, with tau = time from the window's middle:
                                                 linearly across the window (without it dA/dt leaks
                                                 into the DC level as much as |dA/dt| / w, and a
                                                 changing DC level - spin-up, drift - into A)
+The trend terms are gated (`fit`): applied where the window resolves a trend, left out where it
+does not, so on a steady scene they cost no variance.
 The reading fitted is y + r w^2 (the centripetal term removed per sample with the measured disc
 rate); the removed level is fitted on [1, tau] alone (it has no cos or sin content to speak of)
 and subtracted from the constant again, so the DC level keeps its physical meaning.
@@ -215,23 +217,46 @@ def window_sums(r, anchors, abs0, block, s, e, tc, tk, lower, out):
 
 
 @numba.njit(cache=True)
-def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok):
+def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, n_base, gate_sigmas, coef, var, ok):
     """Solve the normal equations of every window.
 
     sums (M, 3, T), count (M, 3) samples per window. Outputs coef (M, 3, p) in the basis order,
     var (M, 3, p) their variances (noise variance from the residuals unless noise_var > 0), ok
     (M, 3) False where under-determined or singular.
+
+    Basis functions n_base.. (the trend terms, last in the basis) are gated: the first n_base
+    coefficients move from the fit without them (gate 0) to the fit with them (gate 1) as the
+    trend's joint significance s = sqrt(Wald chi^2 of the trend coefficients) goes from
+    gate_sigmas - 2 to gate_sigmas (gate_sigmas <= 0: always 1). Any estimator exactly unbiased
+    for a linear trend has at least the full fit's variance on a given window (Gauss-Markov), so
+    the trend is corrected only where the window resolves it. Their variances follow:
+    var_base + gate^2 (var_full - var_base).
     """
     p = gcoef.shape[0]
     width = gcoef.shape[2]
     if p == 6 and width == 2:  # the default basis, with its sizes known to the compiler (unrolled loops)
-        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, 6, 2)
+        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, n_base, gate_sigmas, coef, var, ok, 6, 2)
     else:
-        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, p, width)
+        _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, n_base, gate_sigmas, coef, var, ok, p, width)
 
 
 @numba.njit(inline="always")
-def _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, p, width):
+def _gate(z, n_base, p, s2n, gate_sigmas):
+    """Weight (0..1) of the trend terms z[n_base:] (whitened: each has variance s2n under no trend)."""
+    if n_base >= p or gate_sigmas <= 0.0:
+        return 1.0
+    chi2 = 0.0
+    for a in range(n_base, p):
+        chi2 += z[a] * z[a]
+    if s2n > 0.0:
+        s = np.sqrt(chi2 / s2n)
+    else:
+        s = np.inf if chi2 > 0.0 else 0.0
+    return min(max(0.5 * (s - gate_sigmas) + 1.0, 0.0), 1.0)
+
+
+@numba.njit(inline="always")
+def _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, n_base, gate_sigmas, coef, var, ok, p, width):
     """`fit` for a basis of p functions, normal-matrix entries of up to `width` terms."""
     g = np.zeros((p, p))
     rhs = np.zeros(p)
@@ -292,12 +317,23 @@ def _fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, coef, var, ok, p,
                 for a in range(p):
                     rss -= z[a] * z[a]
                 s2n = max(rss, 0.0) / (n - p)
+            gate = _gate(z, n_base, p, s2n, gate_sigmas)
+            # with G = L L^T and z = L^-1 rhs: the full fit is L^-T z; the fit without the trend
+            # terms, for the first n_base coefficients, the same sum over a < n_base only
             for k in range(p):
                 acc = 0.0
                 acc2 = 0.0
+                base = 0.0
+                base2 = 0.0
                 for a in range(k, p):
                     acc += inv[a, k] * z[a]
                     acc2 += inv[a, k] * inv[a, k]
+                    if a < n_base:
+                        base = acc
+                        base2 = acc2
+                if k < n_base:
+                    acc = base + gate * (acc - base)
+                    acc2 = base2 + gate * gate * (acc2 - base2)
                 coef[m, d, k] = acc
                 var[m, d, k] = s2n * acc2
             ok[m, d] = True

@@ -67,10 +67,12 @@ def steady_since(block, t_s, hold_s: float, ahead_s: float) -> np.ndarray:
 
 
 def simulate_modified(name: str, duration_s: float, rig: dict | None = None, sensors: dict | None = None,
-                      discs: dict | None = None):
-    """(rig_info, SimBlock) of a shipped scene with some [rig] keys and every sensor's and disc's keys
-    replaced."""
+                      discs: dict | None = None, motion: dict | None = None):
+    """(rig_info, SimBlock) of a shipped scene with some [rig] and [motion] keys and every sensor's and
+    disc's keys replaced."""
     scene = load_scene(SCENES / f"{name}.toml").with_overrides(duration_s=duration_s)
+    if motion:
+        scene = dataclasses.replace(scene, motion=dataclasses.replace(scene.motion, **motion))
     if discs:
         scene = dataclasses.replace(scene, discs=tuple(dataclasses.replace(d, **discs) for d in scene.discs))
     if rig:

@@ -40,21 +40,40 @@ def _window_samples(rig, turns):
     return turns * 2 * math.pi / rate * rig.odr_hz
 
 
-@pytest.mark.parametrize("turns, trend, slack", [(1, False, 0.10), (4, False, 0.10), (4, True, 0.15)])
-def test_demod_reaches_the_cramer_rao_bound(white, turns, trend, slack):
-    """The fit of cos, sin, 1 reaches sigma^2 / N; the default fit with the three trend terms (tau
-    cos, tau sin, tau) pays a few percent for them at four turns."""
-    rig, block = white
+@pytest.fixture(scope="module")
+def tilted():
+    """white-noise-4k at a constant tilt, so gravity lies on every disc's plane."""
+    return simulate_modified("white-noise-4k", 240.0, motion={"roll_deg": 20.0, "pitch_deg": -30.0})
+
+
+def _bound_ratio(scene, turns, **params):
+    """(error variance / (sigma^2 / N) per axis, mean error / its standard error) with one output per
+    window, so the errors are independent: ~3800 windows of one turn, 1900 of two, 950 of four."""
+    rig, block = scene
     n = _window_samples(rig, turns)
     period_s = turns * 2 * math.pi / 100.0
-    # one output per window so the errors are independent: ~3800 windows of one turn, 950 of four
-    est = run("demod", rig, block.samples, window_turns=turns, trend=trend, rate_hz=1.0 / period_s)
+    est = run("demod", rig, block.samples, window_turns=turns, rate_hz=1.0 / period_s, **params)
     err = _errors(est, block)
     assert len(err) > 0.98 * 240.0 / period_s
     bound = SIGMA2 / n  # two discs of variance 2 sigma^2 / N per component, averaged
-    ratio = err.var(axis=0) / bound
-    assert np.all(np.abs(ratio - 1) < slack), ratio
-    assert np.all(np.abs(err.mean(axis=0)) < 4 * math.sqrt(bound / len(err)))
+    return err.var(axis=0) / bound, err.mean(axis=0) / math.sqrt(bound / len(err))
+
+
+@pytest.mark.parametrize("turns, params", [(1, {"trend": False}), (2, {}), (4, {"trend": False}), (4, {})])
+def test_demod_reaches_the_cramer_rao_bound(tilted, turns, params):
+    """The fit of cos, sin, 1 reaches sigma^2 / N; so does the default (trend terms from 2 turns on),
+    whose trend terms correct the fit only where the window resolves a trend: none on a steady scene."""
+    ratio, mean_z = _bound_ratio(tilted, turns, **params)
+    assert np.all(np.abs(ratio - 1) < 0.10), ratio
+    assert np.all(np.abs(mean_z) < 4), mean_z
+
+
+def test_trend_terms_applied_always_cost_variance_at_two_turns(tilted):
+    """What the gate saves: the plain least-squares fit with the trend terms at 2 turns is several
+    percent above the bound (tau correlates with cos and sin over a short window)."""
+    always, _ = _bound_ratio(tilted, 2, trend_sigmas=0.0)
+    gated, _ = _bound_ratio(tilted, 2)
+    assert always.mean() > 1.05 and np.all(always > gated), (always, gated)
 
 
 def test_demod_beats_quarter_turn_tenfold_on_the_same_raw_data_at_equal_latency(white):

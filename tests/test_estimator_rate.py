@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estimator import Invalid
-from estimator_support import run, simulate, steady_since, truth_at
+from estimator_support import run, simulate, simulate_modified, steady_since, truth_at
 
 WINDOW_TURNS = 4
 HALF_WINDOW_S = WINDOW_TURNS * math.pi / 100.0
@@ -76,3 +76,15 @@ def test_at_rest_calibration_turns_a_drifting_bias_into_rate():
         assert slope == pytest.approx(-0.005 / (2 * 0.005 * 100.0), rel=0.05)
     # ~0.2 rad/s wrong by the end: why spin reversal (or a bias model) is needed
     assert np.all(np.abs(err[good][-50:]).mean(axis=0) > 0.15)
+
+
+def test_trend_terms_keep_the_turning_gravity_out_of_the_rate_at_two_turns():
+    """The body turning at 1 and 2 rad/s rotates gravity at 10-20 m/s^3 across each window; without the
+    trend terms that leaks into the DC level as about |dA/dt| / w (0.06 rad/s of rate). The gated trend
+    terms (applied where the window resolves the trend) keep it out as well as the plain fit with them,
+    here at the static scenes' white noise (sigma^2 = 0.01), where the gate has noise to judge."""
+    rig, block = simulate_modified("rate-steps", 46.0, sensors={"noise_var_m2_s4": 0.01})
+    rms = {name: _rms(*_settled(rig, block, window_turns=2, **params)[1:])
+           for name, params in (("none", {"trend": False}), ("always", {"trend_sigmas": 0.0}), ("gated", {}))}
+    assert np.all(rms["none"] > 0.04), rms
+    assert np.all(rms["gated"] < 0.01) and np.all(rms["gated"] <= 1.1 * rms["always"]), rms
