@@ -91,6 +91,7 @@ class DemodEstimator(Estimator):
         self._grid = OutputGrid(params.rate_hz)
         self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
         self._last_half_s = np.nan
+        self._t_first_s = np.nan
 
     def update(self, batch: SampleBatch) -> Estimates:
         n = len(batch)
@@ -112,9 +113,11 @@ class DemodEstimator(Estimator):
                                o["gap_s"], o["psi"], o["phi"], o["satc"])
         if self._rows == 0:
             self._grid.take(float(batch.t_s[0]), -math.inf)
-            # until a window is full, label estimates half a nominal window back, so t_s is monotonic
+            # until a window is full, label estimates half a nominal window back (but not before the
+            # middle of the data so far), so t_s is monotonic and inside the data
             spin_rad_s = max(float(np.max(np.abs(batch.disc_rate_rad_s[0]))), p.min_rate_rad_s)
             self._last_half_s = p.window_turns * math.pi / spin_rad_s
+            self._t_first_s = float(batch.t_s[0])
             self._rate.start(float(batch.t_s[0]))
         self._rows += n
         if nb == 0:
@@ -167,7 +170,7 @@ class DemodEstimator(Estimator):
         half = np.where(usable, bh.t[be, 2][:, None] - tc, 0.0).sum(axis=1) / np.maximum(n_used, 1)
         half = forward_fill(np.where(n_used > 0, half, np.nan), self._last_half_s)
         self._last_half_s = half[-1]
-        t_s = np.where(n_used > 0, mid, np.where(np.isfinite(half), t_out - half, t_out))
+        t_s = np.where(n_used > 0, mid, np.maximum(t_out - half, 0.5 * (self._t_first_s + t_out)))
         reason = np.bitwise_or.reduce(flags, axis=1).astype(np.uint32)
         dc = coef[:, :, 2] - lsq.removed_level(sums, dz.level_idx)
         omega, rate_reason = self._rate.process(t_s, dc, rate, usable, var[:, :, 2])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from estimator import Inputs, Invalid, method_spec, method_specs
-from estimator_support import run, simulate, simulate_modified, truth_at
+from estimator_support import run, run_chunked, simulate, simulate_modified, truth_at
 from rigcore.batch import SampleBatch
 
 METHODS = [s.name for s in method_specs() if s.inputs is Inputs.DISCS]
@@ -140,3 +140,19 @@ def test_demod_tolerates_a_gap_shorter_than_a_quarter_turn(rows, flagged):
     # max_lost_fraction = 0: any lost sample makes its windows GAP
     strict = run("demod", rig, cut, window_turns=8, max_lost_fraction=0.0)
     assert ((strict.reason[near] & Invalid.GAP) != 0).all()
+
+
+@pytest.mark.parametrize("scene, rig_keys", [("white-noise-4k", {}), ("white-noise-4k", {"spin_up_tau_s": 1.0})])
+@pytest.mark.parametrize("params", [{}, {"window_turns": 1, "rate_hz": 1000.0}, {"window_turns": 10, "rate_hz": 7.0}])
+def test_demod_estimates_refer_to_instants_inside_the_data(scene, rig_keys, params):
+    """Before its first window is full an estimate (all NaN, TOO_FEW_SAMPLES) is labelled half a nominal
+    window back, but never before the first sample (the middle of the data so far); t_s never decreases."""
+    rig, block = simulate_modified(scene, 6.0, rig=rig_keys)
+    s = block.samples
+    for start_s in (0.0, 100.0):
+        batch = SampleBatch(s.t_s + start_s, s.accel_m_s2, s.angle_rad, s.disc_rate_rad_s, s.seq)
+        est = run_chunked("demod", rig, batch, [1, 7, 333, 4000], **params)
+        assert len(est) > 5 and (est.reason[0] & Invalid.TOO_FEW_SAMPLES)
+        assert est.t_s[0] >= batch.t_s[0] and est.t_s[-1] <= batch.t_s[-1]
+        assert np.all(np.diff(est.t_s) >= 0)
+        assert est.valid.any()
