@@ -44,8 +44,9 @@ class RateParams:
         0.003, "a reversal is not used if either side's DC level strays from a straight line by more "
                "than this RMS (beyond 3 times its noise)", ge=0)
     reversal_reject_m_s2: float = param(
-        0.05, "a reversal whose bias differs from the current bias model by more than this waits for "
-              "the next reversal to confirm it", gt=0)
+        0.05, "a reversal whose bias differs from the current bias model by more than this is kept pending "
+              "(a rate step hidden in the reversal): dropped when the next agrees with the model, taken when "
+              "the next ones show the bias moved (a step, or a drift the model had not seen)", gt=0)
     reversal_max_gap_s: float = param(
         2.0, "longest time between the last DC before and the first after a reversal", gt=0)
     bias_fit_points: int = param(

@@ -12,11 +12,13 @@ The bias comes from calibrations, each a (time, bias) point per disc:
   `reversal_average_s` each, D1 - D2 = -r (w1 - w2)(w1 + w2 + 2 O), which gives O and then b
   without knowing b (for w2 = -w1: D1 - D2 = -4 r w1 O). A reversal is not used when either
   side's DC level strays from a straight line (a drifting bias is fine, a rate step is not) by
-  more than 3 times its noise plus `reversal_steady_m_s2`, nor when its bias differs from the
-  current bias model by more than `reversal_reject_m_s2` (a rate step hidden in the reversal
-  transient) unless the next reversal confirms the new value (the bias really changed).
+  more than 3 times its noise plus `reversal_steady_m_s2`. One whose bias differs from the current
+  bias model by more than `reversal_reject_m_s2` (a rate step hidden in the reversal transient) is
+  kept pending until the next ones show whether the bias itself moved (see `_accept`).
 Between calibrations the bias is the least-squares line through the latest `bias_fit_points`
-calibrations (so a linear drift is followed).
+calibrations (so a linear drift is followed). Rates come from a bias model once it is trusted: an
+at-rest calibration, or two reversal calibrations that agree (a single one cannot tell a drift, or a
+rate step hidden in its reversal, from the bias).
 """
 from __future__ import annotations
 
@@ -72,13 +74,11 @@ def _add_cal(cal_t, cal_b, cal_n, d, t, b):
 
 
 @numba.njit(cache=True)
-def _bias_at(cal_t, cal_b, cal_n, d, t):
+def _slope(cal_t, cal_b, cal_n, d):
+    """(mean t, mean b, slope) of the least-squares line through disc d's calibrations (slope 0 for one)."""
     nf = cal_t.shape[1]
     cnt = min(cal_n[d], nf)
-    last = (cal_n[d] - 1) % nf
-    if cnt == 1:
-        return cal_b[d, last]
-    t0 = cal_t[d, last]
+    t0 = cal_t[d, (cal_n[d] - 1) % nf]
     tm = 0.0
     bm = 0.0
     for j in range(cnt):
@@ -92,30 +92,84 @@ def _bias_at(cal_t, cal_b, cal_n, d, t):
         dx = cal_t[d, j] - t0 - tm
         sxx += dx * dx
         sxy += dx * (cal_b[d, j] - bm)
-    slope = sxy / sxx if sxx > 0.0 else 0.0
-    return bm + slope * (t - t0 - tm)
+    return t0 + tm, bm, (sxy / sxx if sxx > 0.0 else 0.0)
 
 
 @numba.njit(cache=True)
-def _accept(cal_t, cal_b, cal_n, pending, d, t, b, reject):
-    """Add a reversal calibration unless it disagrees with the bias model by more than `reject`.
+def _bias_at(cal_t, cal_b, cal_n, d, t):
+    tm, bm, slope = _slope(cal_t, cal_b, cal_n, d)
+    return bm + slope * (t - tm)
 
-    A disagreeing one is kept pending; if the next one agrees with it rather than with the model,
-    the bias really changed: the model restarts from those two.
+
+@numba.njit(cache=True)
+def _on_chord(ta, ba, tb, bb, tc, bc, tol):
+    """Whether (tb, bb) lies within tol of the straight line from (ta, ba) to (tc, bc)."""
+    if not (tc > ta):
+        return False
+    return abs(bb - (ba + (bc - ba) * (tb - ta) / (tc - ta))) <= tol
+
+
+@numba.njit(cache=True)
+def _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, k):
+    """The bias model of disc d from the k calibrations (ts, bs) alone: the bias changed."""
+    cal_n[d] = 0
+    for j in range(k):
+        _add_cal(cal_t, cal_b, cal_n, d, ts[j], bs[j])
+    trusted[d] = True
+    pend_n[d] = 0
+
+
+@numba.njit(cache=True)
+def _accept(cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, d, t, b, reject):
+    """Add a reversal calibration (t, b) of disc d to its bias model, or keep it pending.
+
+    It is added when within `reject` of the model's line at t (the model is trusted, i.e. gives rates,
+    from its second agreeing calibration on: one alone cannot tell a drift or a rate step hidden in
+    its reversal). A disagreeing one (a rate step hidden in the reversal transient puts r w x the
+    step into it) is kept pending with the one before; the model restarts when the pending values
+    show that the bias itself moved: the newest and the one pending before it agree given the model's
+    slope (a step of the bias), or the last accepted calibration, the pending one and the newest lie on
+    a line (a drift the model had not seen yet, e.g. faster than `reject` per reversal from a single
+    calibration), or the two pending and the newest do (a new trend after a disturbance). An outlier
+    followed by a calibration that agrees with the model again is dropped. While one is pending the
+    rates keep using the model (right if the reversal hid a rate step; a bias that jumped, which one
+    reversal cannot tell from that, reads as a rate of jump / (2 r w) until the next one confirms it).
     """
-    if cal_n[d] == 0 or abs(b - _bias_at(cal_t, cal_b, cal_n, d, t)) <= reject:
+    nf = cal_t.shape[1]
+    if cal_n[d] == 0:
         _add_cal(cal_t, cal_b, cal_n, d, t, b)
-        pending[d, 2] = 0.0
+        pend_n[d] = 0
         return
-    if pending[d, 2] != 0.0 and abs(b - pending[d, 1]) <= reject:
-        cal_n[d] = 0
-        _add_cal(cal_t, cal_b, cal_n, d, pending[d, 0], pending[d, 1])
+    tm, bm, slope = _slope(cal_t, cal_b, cal_n, d)
+    if abs(b - (bm + slope * (t - tm))) <= reject:
         _add_cal(cal_t, cal_b, cal_n, d, t, b)
-        pending[d, 2] = 0.0
+        pend_n[d] = 0
+        trusted[d] = trusted[d] or cal_n[d] >= 2
         return
-    pending[d, 0] = t
-    pending[d, 1] = b
-    pending[d, 2] = 1.0
+    ts = np.empty(3)
+    bs = np.empty(3)
+    if pend_n[d] > 0:
+        tp, bp = pend_t[d, pend_n[d] - 1], pend_b[d, pend_n[d] - 1]
+        last = (cal_n[d] - 1) % nf
+        t0, b0 = cal_t[d, last], cal_b[d, last]
+        if abs(b - bp - slope * (t - tp)) <= reject:
+            ts[0], bs[0], ts[1], bs[1] = tp, bp, t, b
+            _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, 2)
+            return
+        if _on_chord(t0, b0, tp, bp, t, b, reject):
+            ts[0], bs[0], ts[1], bs[1], ts[2], bs[2] = t0, b0, tp, bp, t, b
+            _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, 3)
+            return
+        if pend_n[d] == 2 and _on_chord(pend_t[d, 0], pend_b[d, 0], tp, bp, t, b, reject):
+            ts[0], bs[0], ts[1], bs[1], ts[2], bs[2] = pend_t[d, 0], pend_b[d, 0], tp, bp, t, b
+            _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, 3)
+            return
+    if pend_n[d] == 2:
+        pend_t[d, 0], pend_b[d, 0] = pend_t[d, 1], pend_b[d, 1]
+        pend_n[d] = 1
+    pend_t[d, pend_n[d]] = t
+    pend_b[d, pend_n[d]] = b
+    pend_n[d] += 1
 
 
 @numba.njit(cache=True)
@@ -138,8 +192,8 @@ def _reversal_bias(pre, post, radius, o, cross):
 
 @numba.njit(cache=True)
 def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, floor, reject,
-                 sf, cal, cal_t, cal_b, cal_n, pending, rev_t, rev_o, pol, ring, ring_n, pre, post, post_on, last_om,
-                 omega, reason):
+                 sf, cal, cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, rev_t, rev_o, pol, ring, ring_n, pre,
+                 post, post_on, last_om, omega, reason):
     """One pass over output rows; every array after `reject` is carried state (see RateFromDC)."""
     cap = ring.shape[1]
     om = np.empty(3)
@@ -163,6 +217,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
             for d in range(3):
                 if cal[d, 0] > 0:
                     _add_cal(cal_t, cal_b, cal_n, d, cal[d, 2] / cal[d, 0], cal[d, 1] / cal[d, 0])
+                    trusted[d] = True  # the body was at rest: the bias is known
             sf[1] = 1.0
         # rate from DC, cross-axis term by fixed-point iteration
         for d in range(3):
@@ -175,7 +230,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
         for _ in range(3):
             for d in range(3):
                 om[d] = np.nan
-                if ok[i, d] and cal_n[d] > 0:
+                if ok[i, d] and trusted[d]:  # a bias model from an at-rest or two agreeing calibrations
                     arg = (_bias_at(cal_t, cal_b, cal_n, d, ti) - dc[i, d] - xx[d]) / radius[d]
                     if arg >= 0.0:
                         sgn = 1.0 if w[i, d] > 0 else -1.0
@@ -253,7 +308,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
                     o_other = 0.0
                 cross += 0.5 * radius[d] * o_other * o_other
             b = _reversal_bias(pre[d], post[d], radius[d], rev_o[d], cross)
-            _accept(cal_t, cal_b, cal_n, pending, d, rev_t[d], b, reject)
+            _accept(cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, d, rev_t[d], b, reject)
 
 
 class RateFromDC:
@@ -268,7 +323,10 @@ class RateFromDC:
         self._cal_t = np.zeros((3, params.bias_fit_points))
         self._cal_b = np.zeros((3, params.bias_fit_points))
         self._cal_n = np.zeros(3, np.int64)
-        self._pending = np.zeros((3, 3))
+        self._pend_t = np.zeros((3, 2))
+        self._pend_b = np.zeros((3, 2))
+        self._pend_n = np.zeros(3, np.int64)
+        self._trusted = np.zeros(3, np.bool_)
         self._rev_t = np.full(3, -np.inf)
         self._rev_o = np.zeros(3)
         self._pol = np.zeros(3, np.int64)
@@ -299,11 +357,11 @@ class RateFromDC:
                      np.ascontiguousarray(dc_var, f64), self.radius, p.calibration_s, p.reversal,
                      p.reversal_average_s, p.reversal_max_gap_s, p.reversal_steady_m_s2,
                      p.reversal_reject_m_s2, self._sf, self._cal, self._cal_t, self._cal_b, self._cal_n,
-                     self._pending, self._rev_t, self._rev_o, self._pol, self._ring, self._ring_n, self._pre, self._post, self._post_on,
-                     self._last, omega, reason)
+                     self._pend_t, self._pend_b, self._pend_n, self._trusted, self._rev_t, self._rev_o, self._pol,
+                     self._ring, self._ring_n, self._pre, self._post, self._post_on, self._last, omega, reason)
         return omega, reason
 
     def bias_m_s2(self, t_s: float) -> np.ndarray:
-        """Current bias model of each disc at t_s (NaN where none is known)."""
-        return np.array([_bias_at(self._cal_t, self._cal_b, self._cal_n, d, t_s) if self._cal_n[d] else np.nan
+        """Current bias model of each disc at t_s (NaN where none is trusted yet)."""
+        return np.array([_bias_at(self._cal_t, self._cal_b, self._cal_n, d, t_s) if self._trusted[d] else np.nan
                          for d in range(3)])

@@ -9,6 +9,7 @@ import pytest
 
 from estimator import Invalid
 from estimator_support import run, simulate, simulate_modified, steady_since, truth_at
+from rigcore.batch import SampleBatch
 
 WINDOW_TURNS = 4
 HALF_WINDOW_S = WINDOW_TURNS * math.pi / 100.0
@@ -88,3 +89,62 @@ def test_trend_terms_keep_the_turning_gravity_out_of_the_rate_at_two_turns():
            for name, params in (("none", {"trend": False}), ("always", {"trend_sigmas": 0.0}), ("gated", {}))}
     assert np.all(rms["none"] > 0.04), rms
     assert np.all(rms["gated"] < 0.01) and np.all(rms["gated"] <= 1.1 * rms["always"]), rms
+
+
+def _calm(block, est):
+    """True where the true rate was steady over the estimate's window and 20 ms either side."""
+    return steady_since(block, est.t_s, HALF_WINDOW_S + 0.02, HALF_WINDOW_S + 0.02)
+
+
+def _drifting(drift_m_s3: float, transition_s: float):
+    return simulate_modified("rate-steps", 46.0, sensors={"drift_m_s3": drift_m_s3},
+                             motion={"transition_s": transition_s})
+
+
+@pytest.mark.parametrize("transition_s", [0.2, 0.01])
+@pytest.mark.parametrize("drift_m_s3", [0.0, 0.01, 0.025, 0.05, 0.1])
+def test_spin_reversal_follows_a_drifting_bias(drift_m_s3, transition_s):
+    """Every sensor drifting: at 0.05 m/s^3 the bias moves 0.0625 m/s^2 per reversal period, more than
+    `reversal_reject_m_s2`, so a single calibration's model cannot predict the next one; the trend of the
+    pending ones restarts the model. With 0.01 s transitions every rate step falls inside a reversal
+    transient (the steps start on reversal instants), so those reversals must still be rejected."""
+    rig, block = _drifting(drift_m_s3, transition_s)
+    est, err, mask = _settled(rig, block)
+    rms = _rms(err, mask)
+    assert np.all(rms < 0.005), rms
+    calm = _calm(block, est)
+    assert calm.sum() > 2500 and np.nanmax(np.abs(err[calm])) < 0.03  # no rate far off is given
+    withheld = est.valid & ~((est.reason & Invalid.REVERSING) != 0) & np.isnan(est.omega_rad_s).any(axis=1)
+    assert (est.reason[withheld] & Invalid.UNCALIBRATED).all()
+
+
+def test_a_rate_step_hidden_in_a_reversal_transient_is_rejected():
+    """The same steps hidden in reversals, drift 0.05 m/s^3: a hidden step of dO puts r w dO into that
+    reversal's bias (0.5 m/s^2 per rad/s); taking it (a rejection threshold nothing reaches) leaves
+    rates off by up to a rad/s until later reversals dilute it."""
+    rig, block = _drifting(0.05, 0.01)
+    kept = run("demod", rig, block.samples)
+    taken = run("demod", rig, block.samples, reversal_reject_m_s2=100.0)
+    for est, bound in ((kept, 0.03), (taken, None)):
+        _, omega = truth_at(block, est.t_s)
+        worst = np.nanmax(np.abs(est.omega_rad_s - omega)[_calm(block, est)])
+        assert worst < 0.03 if bound else worst > 0.3, worst
+
+
+def test_a_bias_jump_is_taken_once_the_next_reversal_confirms_it():
+    """0.3 m/s^2 added to the disc-Y sensor from t = 21.9 s: no reversal can tell it from a rate step
+    until a second one confirms it (it reads as 0.3 / (2 r w) = 0.3 rad/s on Y meanwhile); the first
+    usable reversal after it disagrees with the model, the next agrees with that one and the model
+    restarts from the two."""
+    rig, block = simulate("rate-steps")
+    s = block.samples
+    accel = s.accel_m_s2.copy()
+    accel[s.t_s >= 21.9, 1] += 0.3
+    est = run("demod", rig, SampleBatch(s.t_s, accel, s.angle_rad, s.disc_rate_rad_s, s.seq))
+    _, omega = truth_at(block, est.t_s)
+    err = est.omega_rad_s[:, 1] - omega[:, 1]
+    calm = _calm(block, est) & np.isfinite(err)
+    assert np.max(np.abs(err[calm & (est.t_s < 21.8)])) < 0.03
+    assert np.min(np.abs(err[calm & (est.t_s > 22.2) & (est.t_s < 24.0)])) > 0.25
+    late = calm & (est.t_s > 27.5)
+    assert late.sum() > 1000 and np.max(np.abs(err[late])) < 0.03
