@@ -48,6 +48,11 @@ class DemodParams(ValidityParams, RateParams):
               "across the window (keeps dA/dt out of the DC level and so the rate, and a changing DC "
               "level out of A); none: on for windows of 2 turns or more (at 1 turn they cost a factor "
               "of ~20 in variance)")
+    trend_sigmas: float = param(
+        5.0, "the trend terms correct the fit in full where the window resolves a trend at this many "
+             "standard deviations (joint test of the three trend coefficients), not at all below this minus 2, "
+             "in proportion between: a steady scene pays no variance for them; 0: always (plain least squares)",
+        ge=0)
     noise_var_m2_s4: float | None = param(
         None, "accelerometer noise variance for the fusion weights (none: from the fit residuals)", gt=0)
     max_lost_fraction: float = param(
@@ -69,6 +74,7 @@ class DemodEstimator(Estimator):
         self.trend = params.trend if params.trend is not None else params.window_turns >= 2
         self._design = lsq.make_design(params.harmonics_2w, self.trend)
         self._src = lsq.term_sources(self._design, params.harmonics_2w)
+        self._n_base = self._design.p - (3 if self.trend else 0)
         self._nbase = len(blocks.base_layout(params.harmonics_2w))
         self.block = blocks.block_rows(rig.odr_hz, rig.max_rate_rad_s)
         n_t = len(self._design.term_k)
@@ -85,6 +91,7 @@ class DemodEstimator(Estimator):
         self._grid = OutputGrid(params.rate_hz)
         self._rate = RateFromDC(params, rig.radius_m, params.rate_hz)
         self._last_half_s = np.nan
+        self._t_first_s = np.nan
 
     def update(self, batch: SampleBatch) -> Estimates:
         n = len(batch)
@@ -106,9 +113,11 @@ class DemodEstimator(Estimator):
                                o["gap_s"], o["psi"], o["phi"], o["satc"])
         if self._rows == 0:
             self._grid.take(float(batch.t_s[0]), -math.inf)
-            # until a window is full, label estimates half a nominal window back, so t_s is monotonic
+            # until a window is full, label estimates half a nominal window back (but not before the
+            # middle of the data so far), so t_s is monotonic and inside the data
             spin_rad_s = max(float(np.max(np.abs(batch.disc_rate_rad_s[0]))), p.min_rate_rad_s)
             self._last_half_s = p.window_turns * math.pi / spin_rad_s
+            self._t_first_s = float(batch.t_s[0])
             self._rate.start(float(batch.t_s[0]))
         self._rows += n
         if nb == 0:
@@ -150,7 +159,7 @@ class DemodEstimator(Estimator):
         var = np.empty((m, 3, dz.p))
         ok = np.empty((m, 3), np.bool_)
         lsq.fit(sums, count, dz.gram_coef, dz.gram_idx, dz.rhs_idx, dz.yy_idx, p.noise_var_m2_s4 or 0.0,
-                coef, var, ok)
+                self._n_base, p.trend_sigmas, coef, var, ok)
         flags[usable & ~ok] |= bit(Invalid.TOO_FEW_SAMPLES)
         usable &= ok
         coef[~usable] = np.nan
@@ -161,7 +170,7 @@ class DemodEstimator(Estimator):
         half = np.where(usable, bh.t[be, 2][:, None] - tc, 0.0).sum(axis=1) / np.maximum(n_used, 1)
         half = forward_fill(np.where(n_used > 0, half, np.nan), self._last_half_s)
         self._last_half_s = half[-1]
-        t_s = np.where(n_used > 0, mid, np.where(np.isfinite(half), t_out - half, t_out))
+        t_s = np.where(n_used > 0, mid, np.maximum(t_out - half, 0.5 * (self._t_first_s + t_out)))
         reason = np.bitwise_or.reduce(flags, axis=1).astype(np.uint32)
         dc = coef[:, :, 2] - lsq.removed_level(sums, dz.level_idx)
         omega, rate_reason = self._rate.process(t_s, dc, rate, usable, var[:, :, 2])

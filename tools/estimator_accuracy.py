@@ -1,8 +1,8 @@
 """Accuracy of every estimator against the Simulator's truth on the shipped scenes: the numbers
 docs/estimators.md quotes (Table 1, the Cramer-Rao bound, demod against quarter-turn on the
 same data, bias and drift over 600 s, rate from the DC level with spin reversal and with an
-at-rest calibration only). Deterministic (seeded scenes); takes about a minute.
-`scripts/estimator_accuracy`."""
+at-rest calibration only, the trend terms' cost and what they keep out, spin reversal with a
+drifting bias). Deterministic (seeded scenes); takes a few minutes. `scripts/estimator_accuracy`."""
 from __future__ import annotations
 
 import argparse
@@ -26,6 +26,17 @@ def simulate(name, duration_s=None, reversal_s=None):
         scene = scene.with_overrides(duration_s=duration_s)
     if reversal_s is not None:
         scene = dataclasses.replace(scene, rig=dataclasses.replace(scene.rig, spin_reversal_period_s=reversal_s))
+    sim = Simulator(scene)
+    return sim.rig_info(), sim.next_until(scene.duration_s)
+
+
+def modified(name, duration_s, motion=None, sensors=None):
+    """A shipped scene with some [motion] keys and every sensor's keys replaced."""
+    scene = load_scene(ROOT / "scenes" / f"{name}.toml").with_overrides(duration_s=duration_s)
+    if motion:
+        scene = dataclasses.replace(scene, motion=dataclasses.replace(scene.motion, **motion))
+    if sensors:
+        scene = dataclasses.replace(scene, sensors=tuple(dataclasses.replace(x, **sensors) for x in scene.sensors))
     sim = Simulator(scene)
     return sim.rig_info(), sim.next_until(scene.duration_s)
 
@@ -108,6 +119,36 @@ def white_noise() -> None:
     print(f"kalman (defaults, 100 Hz output): variance {fmt(kf.var(0))}")
 
 
+def trend_cost() -> None:
+    print("\n== white-noise-4k at a constant tilt (roll 20 deg, pitch -30 deg; 240 s): the trend terms' cost")
+    rig, block = modified("white-noise-4k", 240.0, motion={"roll_deg": 20.0, "pitch_deg": -30.0})
+    for turns in (1, 2, 4):  # the closed form: per-disc variance factors of the full fit over the phase at the middle
+        fs, w = 4000.0, 100.0
+        nn = int(round(turns * 2 * math.pi / w * fs))
+        tau = (np.arange(nn) - (nn - 1) / 2) / fs
+        f_cos, f_dc = [], []
+        for phi in np.linspace(0.0, math.pi, 181):
+            th = w * tau + phi
+            x = np.stack([np.cos(th), np.sin(th), np.ones(nn), tau * np.cos(th), tau * np.sin(th), tau], 1)
+            cov = np.linalg.inv(x.T @ x)
+            f_cos.append(cov[0, 0] * nn / 2)
+            f_dc.append(cov[2, 2] * nn)
+        print(f"K={turns}: fitting the trend terms multiplies one disc's cos variance by {min(f_cos):.3g}-"
+              f"{max(f_cos):.3g} (over the phase at the window's middle), its DC variance by {np.mean(f_dc):.3g}")
+    for turns, label, params in ((1, "no trend", {"trend": False}),
+                                 (1, "trend always", {"trend": True, "trend_sigmas": 0.0}),
+                                 (2, "no trend", {"trend": False}),
+                                 (2, "trend always (trend_sigmas=0)", {"trend_sigmas": 0.0}),
+                                 (2, "default (gated trend)", {}),
+                                 (4, "no trend", {"trend": False}), (4, "trend always", {"trend_sigmas": 0.0}),
+                                 (4, "default (gated trend)", {})):
+        period = turns * 2 * math.pi / 100.0
+        e = accel_err(run("demod", rig, block, window_turns=turns, rate_hz=1 / period, **params), block)
+        n = turns * 2 * math.pi / 100.0 * 4000
+        print(f"demod K={turns} {label}: variance / (sigma^2/N, N = {n:.0f}) = {fmt(e.var(0) / (SIGMA2 / n))}"
+              f" over {len(e)} windows")
+
+
 def bias_drift() -> None:
     print("\n== bias-drift-600s (bias 0.5 m/s^2 + drift 0.005 m/s^3 on every sensor)")
     rig, block = simulate("bias-drift-600s")
@@ -137,13 +178,51 @@ def rate_from_dc() -> None:
     rate_line("the same drift with spin reversal every 1.25 s, demod", rig, block)
 
 
+def trend_leak() -> None:
+    print("\n== the trend terms keep a turning gravity out of the rate: demod, 2 turns, rate-steps at sigma^2 = 0.01")
+    for steps in ((0.0, 1.0, -2.0), (0.0, 0.1, -0.3)):
+        rig, block = modified("rate-steps", 46.0, motion={"steps_rad_s": steps}, sensors={"noise_var_m2_s4": 0.01})
+        for label, params in (("no trend", {"trend": False}), ("trend always", {"trend_sigmas": 0.0}),
+                              ("default (gated trend)", {})):
+            rate_line(f"steps {steps} rad/s, {label}", rig, block, window_turns=2, **params)
+
+
+def calm(block, est, margin_s=4 * math.pi / 100 + 0.02):
+    """True where the true rate was steady over the estimate's window and 20 ms either side."""
+    tt, om = block.samples.t_s, block.truth_omega_rad_s
+    ch = tt[1:][np.any(np.diff(om, axis=0) != 0.0, axis=1)]
+    t = est.t_s
+    return np.searchsorted(ch, t - margin_s, side="right") == np.searchsorted(ch, t + margin_s, side="right")
+
+
+def drift_sweep() -> None:
+    print("\n== spin reversal with a drifting bias: rate-steps, every sensor drifting (demod); transition 0.01 s "
+          "puts every rate step inside a reversal transient")
+    for transition in (0.2, 0.01):
+        for drift in (0.0, 0.01, 0.025, 0.05, 0.1):
+            rig, block = modified("rate-steps", 46.0, motion={"transition_s": transition}, sensors={"drift_m_s3": drift})
+            est, err, good = rate_line(f"transition {transition} s, drift {drift} m/s^3", rig, block)
+            c = calm(block, est)
+            first = est.t_s[np.isfinite(est.omega_rad_s).all(1)][0]
+            print(f"   largest finite rate error where the rate was steady {fmt(np.nanmax(np.abs(err[c]), 0))} rad/s; "
+                  f"first rate at t = {first:.2f} s")
+            if transition == 0.01 and drift == 0.05:
+                est = run("demod", rig, block, reversal_reject_m_s2=100.0)
+                err = est.omega_rad_s - truth(block, est.t_s)[1]
+                print(f"   without the rejection (reversal_reject_m_s2=100): largest finite rate error where steady "
+                      f"{fmt(np.nanmax(np.abs(err[calm(block, est)]), 0))} rad/s")
+
+
 def main(argv: list[str] | None = None) -> int:
     argparse.ArgumentParser(prog="scripts/estimator_accuracy", description=__doc__).parse_args(argv)
     np.set_printoptions(precision=5, suppress=False)
     table1()
     white_noise()
+    trend_cost()
     bias_drift()
     rate_from_dc()
+    trend_leak()
+    drift_sweep()
     return 0
 
 
