@@ -261,7 +261,7 @@ class KalmanEstimator(Estimator):
         ratio, samples = consistency_ratio(h.nis, h.count, h.t_s, t, p.consistency_window_s, last=j)
         bad = inconsistent(ratio, samples, self._baselines(ratio), p.consistency_factor)
         est = make_estimates(t, xt, std, k, h.t_s, h.gap_before, h.saturated, h.count, h.rate_rad_s,
-                             h.rate_dot_rad_s2, model.radius, bad, p, self._gap_s, k1=k1)
+                             h.rate_dot_rad_s2, model.radius, bad, p, self._gap_s, model.var, k1=k1)
         self._any_rate = self._any_rate or bool(np.isfinite(est.omega_rad_s).any())
         keep_from = t[-1] - max(p.consistency_window_s, p.rest_window_s) - 2 * p.block_s
         h.drop_before(int(np.searchsorted(h.t_s, keep_from)) - 1)

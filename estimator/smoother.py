@@ -86,7 +86,7 @@ class SmootherEstimator(Estimator):
         baseline = local_level(ratio, max(1, round(BASELINE_S * p.rate_hz)))
         bad = inconsistent(ratio, samples, baseline, p.consistency_factor)
         est = make_estimates(t_out, xt, std, k, blocks.t_s, blocks.gap_before, blocks.saturated, blocks.count,
-                             blocks.rate_rad_s, blocks.rate_dot_rad_s2, model.radius, bad, p, self._gap_s)
+                             blocks.rate_rad_s, blocks.rate_dot_rad_s2, model.radius, bad, p, self._gap_s, model.var)
         self.tuning = {"noise_var_m2_s4": [float(v) for v in var], "jerk_density": jerk,
                        "rest_fraction": float(rest.mean())}
         if len(est) and not np.isfinite(est.omega_rad_s).any():

@@ -54,7 +54,7 @@ def test_the_measurement_is_the_simulators_kinematics():
         x[0:3], x[6:9], x[9:12] = truth.f0[:, i], truth.omega[:, i], truth.alpha[:, i]
         for d in range(3):
             w = s.disc_rate_rad_s[i, d]
-            measurement(x, d, radius, centre, w, 0.0, 1.0, 0.0, beta, jac)
+            measurement(x, d, radius, centre, w, 0.0, 1.0, 0.0, True, beta, jac)
             y = s.accel_m_s2[i, d] + radius[d] * w * w
             worst = max(worst, abs(_basis(s.angle_rad[i, d], 0.0) @ beta - y))
     assert worst < 1e-9
@@ -68,13 +68,13 @@ def test_the_jacobian_is_the_derivative_of_the_measurement(inv_tau):
     for _ in range(5):
         x = rng.normal(0.0, 2.0, NX)
         for d in range(3):
-            measurement(x, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, beta, jac)
+            measurement(x, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, True, beta, jac)
             num = np.empty((NB, NX))
             for k in range(NX):
                 dx = np.zeros(NX)
                 dx[k] = 1e-6
-                measurement(x + dx, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, b1, j_)
-                measurement(x - dx, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, b2, j_)
+                measurement(x + dx, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, True, b1, j_)
+                measurement(x - dx, d, radius, centre, 120.0, -30.0, 0.004, inv_tau, True, b2, j_)
                 num[:, k] = (b1 - b2) / 2e-6
             np.testing.assert_allclose(jac, num, atol=1e-7)
 

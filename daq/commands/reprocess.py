@@ -20,12 +20,13 @@ from rigcore.errors import UserError
 HELP = "run estimators over recorded logs; writes one estimates file per input"
 
 CHUNK_ROWS = 65536
+DEFAULT_METHOD = "smoother"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("inputs", nargs="+", type=Path, metavar="RUN.h5", help="input logs (never modified)")
     p.add_argument("--method", action="append", choices=method_names(), metavar="M",
-                   help=f"estimator, repeatable: {', '.join(method_names())} (default quarter-turn)")
+                   help=f"estimator, repeatable: {', '.join(method_names())} (default {DEFAULT_METHOD})")
     p.add_argument("--window-turns", type=int, metavar="K", help="window length in whole disc turns")
     p.add_argument("--rate", type=float, metavar="HZ", help="output rate of windowed methods")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -123,6 +124,8 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                 e = est.finish()
                 out.append(method, e)
                 counts[method] += len(e.t_s)
+                for notice in est.notices:
+                    print(f"rig reprocess: {src.name}: {method}: {notice}", file=sys.stderr)
     return counts
 
 
@@ -133,7 +136,7 @@ def _job(item: tuple) -> tuple[Path, dict[str, int]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    methods = list(dict.fromkeys(args.method or ["quarter-turn"]))
+    methods = list(dict.fromkeys(args.method or [DEFAULT_METHOD]))
     params = _params(args)
     _check_params(methods, params)
     outputs = _outputs(args)

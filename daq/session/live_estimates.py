@@ -12,6 +12,8 @@ import numpy as np
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
+MAX_BACKLOG = 500
+"""Batches waiting for the estimators beyond which new ones skip them (a few seconds of rows)."""
 _NEW_SEGMENT = object()
 _END = object()
 
@@ -33,14 +35,22 @@ class LiveEstimators:
         self._emit = emit
         self._queue: queue.Queue = queue.Queue()
         self.error: BaseException | None = None
+        self.skipped_rows = 0
+        """Rows the estimators never saw because they fell behind the link (the log has them)."""
+        self.notices: list[str] = []
+        """One-line messages of the estimators about the run ("method: text"), once each."""
         self.latest: dict[str, object] = {}
         """Method -> the last Estimates with rows."""
         self._thread = threading.Thread(target=self._run, name="live-estimators", daemon=True)
         self._thread.start()
 
     def put(self, batch: SampleBatch) -> None:
-        if self.error is None:  # after a failure the rows are only recorded
-            self._queue.put(batch)
+        if self.error is not None:  # after a failure the rows are only recorded
+            return
+        if self._queue.qsize() >= MAX_BACKLOG:  # behind the link: the log keeps every row, the estimates skip
+            self.skipped_rows += len(batch)
+            return
+        self._queue.put(batch)
 
     def new_segment(self) -> None:
         self._queue.put(_NEW_SEGMENT)
@@ -62,6 +72,7 @@ class LiveEstimators:
                 if item is _END or item is _NEW_SEGMENT:
                     for m, est in self._estimators.items():
                         self._out(m, est.finish())
+                        self.notices += [f"{m}: {n}" for n in est.notices if f"{m}: {n}" not in self.notices]
                     if item is _END:
                         return
                     self._estimators = self._make()
@@ -74,6 +85,9 @@ class LiveEstimators:
     def close(self) -> None:
         self._queue.put(_END)
         self._thread.join()
+        if self.skipped_rows:
+            self.notices.append(f"{', '.join(self._estimators)}: fell behind the link and skipped {self.skipped_rows} "
+                                "rows (the log has every row; rig reprocess gives the estimates of all of them)")
 
 
 WARM_UP_ROWS = 2000

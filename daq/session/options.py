@@ -122,6 +122,8 @@ class Option:
     """'value', 'flag' (--x / --no-x), or 'append' (repeatable)."""
 
 
+DEFAULT_LIVE_METHOD = "kalman"
+
 OPTIONS: tuple[Option, ...] = (
     Option("port", ("--port",), _text, "serial link: device, pty path or pyserial URL (socket://host:port)", "URL"),
     Option("can", ("--can",), _can, "CAN link through python-can, e.g. socketcan:can0, virtual:rig, "
@@ -132,7 +134,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("duration", ("--duration",), _positive,
            "seconds to record once every disc is at speed (the rig's clock)", "S"),
     Option("output", ("-o", "--output"), _text, "output HDF5 log", "RUN.h5"),
-    Option("method", ("--method",), _text, "run this estimator live into /estimates/<method> (repeatable)",
+    Option("method", ("--method",), _text, "run this estimator live into /estimates/<method> (repeatable; "
+           f"default {DEFAULT_LIVE_METHOD}; none: no live estimate)",
            "M", "append"),
     Option("param", ("--param",), _text, "estimator parameter NAME=VALUE (repeatable)", "NAME=VALUE", "append"),
     Option("overwrite", ("--overwrite",), _bool, "replace an existing output file (only once the new one is "
@@ -286,7 +289,11 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
     speeds = tuple(speeds) if speed_key == "speeds" else (speeds,) * 3
     if not any(speeds):
         raise SessionError(f"{_origin(speed_key, config, command_line)}: at least one disc must spin")
-    methods = tuple(dict.fromkeys(merged.get("method", ())))
+    methods = tuple(dict.fromkeys(merged.get("method", (DEFAULT_LIVE_METHOD,))))
+    if "none" in methods:
+        if len(methods) > 1:
+            raise SessionError(f"{_origin('method', config, command_line)}: none cannot go with other methods")
+        methods = ()
     return SessionSettings(
         link=merged["port"] if link_key == "port" else "can:" + merged["can"],
         speeds_rad_s=tuple(float(s) for s in speeds),

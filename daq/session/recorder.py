@@ -4,6 +4,7 @@ no rows come, so that a killed session leaves every row it took from the driver 
 before the kill."""
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from pathlib import Path
@@ -121,6 +122,9 @@ class Recorder:
             if self._estimators is not None and self._estimators.error is not None:
                 exc = self._estimators.error
                 self.event("error", message=f"live estimators stopped: {type(exc).__name__}: {exc}")
+            for notice in self._estimators.notices if self._estimators is not None else ():
+                self.event("estimator", message=notice)
+                print(f"rig acquire: {notice}", file=sys.stderr)
         finally:
             with self._lock:
                 self._writer.close()

@@ -24,7 +24,7 @@ _CF = 2 + 6 + 3
 _CI = 8
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _close(k, h, cf, ci, acc_g, acc_gv, acc_s, acc_n, acc_sat, sums_t,
            o_t, o_gap, o_rows, o_g, o_gv, o_syy, o_n, o_w, o_wd, o_sat):
     """Write the open block to output slot k and reset the accumulators."""
@@ -63,7 +63,7 @@ def _close(k, h, cf, ci, acc_g, acc_gv, acc_s, acc_n, acc_sat, sums_t,
     ci[4] = 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def accumulate(t, seq, accel, angle, rate, radius, sat_level, block_s, max_gap_s,
                cf, ci, acc_g, acc_gv, acc_s, acc_n, acc_sat, sums_t,
                o_t, o_gap, o_rows, o_g, o_gv, o_syy, o_n, o_w, o_wd, o_sat):

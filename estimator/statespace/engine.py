@@ -14,6 +14,7 @@ from rigcore.riginfo import RigInfo
 from .blockstats import Blocks
 from .layout import NB, NX
 from .params import StateSpaceParams
+from .rest import constant_fit, constant_fit_stats
 from .passes import backward_all, forward
 
 JERK_DEFAULT = 300.0
@@ -21,9 +22,11 @@ JERK_DEFAULT = 300.0
 flights and the real record gives 300-700 (docs/estimators.md)."""
 DRIFT_TIME_CONSTANT_S = 100.0
 BIAS_TIME_CONSTANT_S = 1000.0
+SPARSE_GROUP = 24
+"""Samples per group of the noise estimate of slowly sampled data."""
 NOISE_BLOCKS = 2000
 """The noise variance comes from about this many blocks spread over the record."""
-JERK_MIN, JERK_MAX = 1.0, 1e5
+JERK_MIN, JERK_MAX = 0.01, 1e5
 """The range the tuning searches."""
 REST_RATE_VAR = 1e-4
 """Per-block variance of the at-rest Omega = 0 measurement ((0.01 rad/s)^2: about 0.001 rad/s
@@ -133,6 +136,7 @@ def noise_variance(blocks: Blocks) -> np.ndarray:
     for d in range(3):
         sel = ok[:, d]
         if not sel.any():
+            out[d] = _sparse_noise_variance(blocks, d)
             continue
         g = blocks.gram[sel, d]
         v = blocks.proj[sel, d]
@@ -148,6 +152,24 @@ def noise_variance(blocks: Blocks) -> np.ndarray:
     return out
 
 
+def _sparse_noise_variance(blocks: Blocks, d: int) -> float:
+    """Disc d's noise variance where no block holds enough samples (slow, e.g. quarter-turn,
+    sampling): the median residual variance of constant-state fits over groups of consecutive
+    blocks of at least SPARSE_GROUP samples (an upper bound where the body moves within a group)."""
+    stats = constant_fit_stats(blocks)[:, d:d + 1]
+    n = stats[:, 0, 21]
+    if n.sum() < 2 * SPARSE_GROUP:
+        return math.nan
+    group = np.floor(np.cumsum(n) / SPARSE_GROUP).astype(int)
+    sums = np.zeros((group[-1] + 1,) + stats.shape[1:])
+    np.add.at(sums, group, stats)
+    _, resid, count = constant_fit(sums[:-1])  # the last group may be short
+    good = count[:, 0] >= SPARSE_GROUP
+    if not good.any():
+        return math.nan
+    return float(np.median(resid[good, 0] / (count[good, 0] - 5)))
+
+
 def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray,
          xatol: float = 0.1, maxiter: int = 20) -> float:
     """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
@@ -160,7 +182,10 @@ def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, res
 
     def cost(z):
         model = Model.build(rig, p, var, math.exp(z), p.angular_jerk_density)
-        f = run_forward(model, blocks, rest, FilterState.start(model))
+        try:
+            f = run_forward(model, blocks, rest, FilterState.start(model))
+        except ZeroDivisionError:  # a tuning far off makes the filter singular: the worst cost
+            return 1e300
         return -f.loglik if math.isfinite(f.loglik) else 1e300
 
     res = minimize_scalar(cost, bounds=(math.log(JERK_MIN), math.log(JERK_MAX)), method="bounded",

@@ -26,7 +26,7 @@ from .layout import NB, NX, PAIR_FIRST
 _PAIR_FIRST = np.array(PAIR_FIRST, np.int64)
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def predict(x, p, dt, tau_v, tau_d, q_v, q_d, m):
     """x, P advanced by dt in place; m (NX, NX) is scratch and holds Phi P on return."""
     n = x.shape[0]
@@ -66,11 +66,17 @@ def predict(x, p, dt, tau_v, tau_d, q_v, q_d, m):
         p[j, j] += q * dt
 
 
-@numba.njit(cache=True, fastmath=True)
-def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, beta, jac):
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, jac):
     """beta (NB,): disc d's basis coefficients for state x over a block of half-length h (s) with
     mean disc rate w and its slope wdot; jac (NB, NX) their Jacobian. The body's angular
-    acceleration is dOmega/dt = alpha - Omega / tau_om (the process model's mean reversion)."""
+    acceleration is dOmega/dt = alpha - Omega / tau_om (the process model's mean reversion).
+
+    Without `quadratic`, the Jacobian leaves out the terms of second order in the body rate (the
+    centripetal parts, the 2 theta terms, the lever arms' Omega x (Omega x c)): they still shape
+    beta, but tell the filter nothing about Omega. Linearised about a rate that nothing has pinned
+    down (no rest, no reversal yet), they would make up information that is not there: the filter
+    would talk itself into a wrong, confident rate."""
     k = d
     p = (d + 1) % 3
     q = (d + 2) % 3
@@ -97,6 +103,8 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, beta, jac):
         jac[row, ax] = 1.0
         jac[row + 2, 3 + ax] = h
         for j in range(3):
+            if not quadratic:
+                continue
             dl_dom = (oc if j == ax else 0.0) + om[ax] * c[j] - 2.0 * c[ax] * om[j]
             j_om[row, j] = dl_dom
             j_om[row + 2, j] = h * (al[ax] * c[j] + (ac if j == ax else 0.0) - 2.0 * c[ax] * al[j])
@@ -106,32 +114,33 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, beta, jac):
         j_al[row, (ax + 2) % 3] -= c[(ax + 1) % 3]
     ok, op, oq = om[k], om[p], om[q]
     ak, ap, aq = al[k], al[p], al[q]
+    q2 = 1.0 if quadratic else 0.0
     beta[4] = x[12 + d] - 2.0 * r * w * ok - r * ok * ok - 0.5 * r * (op * op + oq * oq)
     jac[4, 12 + d] = 1.0
-    j_om[4, k] = -2.0 * r * (w + ok)
-    j_om[4, p] = -r * op
-    j_om[4, q] = -r * oq
+    j_om[4, k] = -2.0 * r * (w + q2 * ok)
+    j_om[4, p] = -q2 * r * op
+    j_om[4, q] = -q2 * r * oq
     beta[5] = h * (x[15 + d] - 2.0 * r * (w * ak + wdot * ok) - 2.0 * r * ok * ak - r * (op * ap + oq * aq))
     jac[5, 15 + d] = h
-    j_om[5, k] = -2.0 * r * h * (wdot + ak)
-    j_al[5, k] = -2.0 * r * h * (w + ok)
-    j_om[5, p] = -r * h * ap
-    j_om[5, q] = -r * h * aq
-    j_al[5, p] = -r * h * op
-    j_al[5, q] = -r * h * oq
+    j_om[5, k] = -2.0 * r * h * (wdot + q2 * ak)
+    j_al[5, k] = -2.0 * r * h * (w + q2 * ok)
+    j_om[5, p] = -q2 * r * h * ap
+    j_om[5, q] = -q2 * r * h * aq
+    j_al[5, p] = -q2 * r * h * op
+    j_al[5, q] = -q2 * r * h * oq
     beta[6] = 0.5 * r * (op * op - oq * oq)
-    j_om[6, p] = r * op
-    j_om[6, q] = -r * oq
+    j_om[6, p] = q2 * r * op
+    j_om[6, q] = -q2 * r * oq
     beta[7] = r * op * oq
-    j_om[7, p] = r * oq
-    j_om[7, q] = r * op
+    j_om[7, p] = q2 * r * oq
+    j_om[7, q] = q2 * r * op
     for a in range(NB):
         for j in range(3):
             jac[a, 6 + j] = j_om[a, j] - inv_tau_om * j_al[a, j]
             jac[a, 9 + j] = j_al[a, j]
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def _solve(a, rhs):
     """Solve a z = rhs in place (Gaussian elimination, partial pivoting): a is destroyed, rhs
     becomes z. Returns log |det a| (-inf if singular)."""
@@ -171,7 +180,7 @@ def _solve(a, rhs):
     return logdet
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def update_disc(x, p, gram, proj, syy, count, var, beta, jac, x_lin, use_lin, work_u, work_s, work_a, work_z):
     """One disc's block in information form: P <- P - P B' (var I + G S)^-1 G B P with S = B P B',
     x <- x + P B' (var I + G S)^-1 (g - G beta). beta, jac are the measurement at the linearisation
@@ -251,7 +260,7 @@ def update_disc(x, p, gram, proj, syy, count, var, beta, jac, x_lin, use_lin, wo
     return quad, ll
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def update_zero(x, p, first, last, var):
     """States first..last-1 measured as 0 with variance var (at rest; or a weak prior)."""
     n = x.shape[0]

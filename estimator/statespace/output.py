@@ -93,7 +93,7 @@ def dc_levels(xt: np.ndarray, rate_rad_s: np.ndarray, radius: np.ndarray) -> np.
 def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray, t_b: np.ndarray,
                    gap_before: np.ndarray, saturated: np.ndarray, count: np.ndarray, rate_rad_s: np.ndarray,
                    rate_dot_rad_s2: np.ndarray, radius: np.ndarray,
-                   bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float,
+                   bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float, noise_var: np.ndarray,
                    k1: np.ndarray | None = None) -> Estimates:
     """Estimates with their flags: NaN acceleration on an axis whose standard deviation is above
     the limit (NOT_CONVERGED), and on every axis in a gap (GAP: no samples within a block and
@@ -109,7 +109,7 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
                       t - t_b[k] > params.block_s + gap_s)  # or no block after t within reach
     reason[in_gap | gap_before[k] | gap_before[k1]] |= bit(Invalid.GAP)  # lost samples nearby
     reason[(saturated[k] > 0).any(axis=1) | (saturated[k1] > 0).any(axis=1)] |= bit(Invalid.SATURATED)
-    axis_unknown = std[:, F:F + 3] > params.max_accel_std_m_s2  # e.g. seen only by stopped discs
+    axis_unknown = std[:, F:F + 3] > params.accel_std_limit_m_s2(noise_var)  # e.g. seen only by stopped discs
     reason[axis_unknown.any(axis=1)] |= bit(Invalid.NOT_CONVERGED)
     reason[bad_fit] |= bit(Invalid.INCONSISTENT)
     w = np.abs(rate_rad_s[k])

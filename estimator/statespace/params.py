@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from rigcore.riginfo import RigInfo
 
 from ..params import param
@@ -30,8 +32,9 @@ class StateSpaceParams:
     rest_window_s: float = param(2.0, "shortest at-rest stretch", gt=0)
     rest_vibration_m_s2: float = param(
         0.02, "RMS vibration of the specific force that still counts as at rest", ge=0)
-    max_accel_std_m_s2: float = param(
-        0.02, "an acceleration whose posterior standard deviation exceeds this is not output", gt=0)
+    max_accel_std_m_s2: float | None = param(
+        None, "an acceleration whose posterior standard deviation exceeds this is not output (none: twice "
+              "the accelerometer's noise per sample, 0.02 m/s^2 for an ADXL355 at 4 kHz)", gt=0)
     max_rate_std_rad_s: float = param(
         0.02, "a body rate whose posterior standard deviation exceeds this is not output "
               "(UNCALIBRATED: no rest and no spin reversal has fixed the biases)", gt=0)
@@ -51,6 +54,11 @@ class StateSpaceParams:
 
     def saturation_level_m_s2(self, rig: RigInfo) -> float:
         return self.saturation_fraction * rig.accel_full_scale_m_s2
+
+    def accel_std_limit_m_s2(self, noise_var_m2_s4) -> float:
+        if self.max_accel_std_m_s2 is not None:
+            return self.max_accel_std_m_s2
+        return 2.0 * float(np.sqrt(np.mean(noise_var_m2_s4)))
 
     def gap_s(self, rig: RigInfo) -> float:
         if self.max_gap_s is not None:

@@ -10,8 +10,12 @@ import numpy as np
 from .layout import NB, NX
 from .model import measurement, predict, update_disc, update_zero
 
+QUADRATIC_RATE_VAR = 0.1 ** 2
+"""The body rate counts as pinned down (by rest or a spin reversal) once its variance is below
+this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms too."""
 
-@numba.njit(cache=True, fastmath=True)
+
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
             var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, out_x, out_p, out_nis, out_ll):
     """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
@@ -33,12 +37,14 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
         carry[0] = 1.0
         carry[1] = t[k]
         ll = 0.0
+        # the second-order rate terms inform the rate only once it is pinned down (see measurement)
+        quadratic = max(p[6, 6], p[7, 7], p[8, 8]) < QUADRATIC_RATE_VAR
         for d in range(3):
             out_nis[k, d] = np.nan
             if count[k, d] == 0:
                 continue
             xl = x_lin[k] if use_lin else x
-            measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, beta, jac)
+            measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, quadratic, beta, jac)
             nis, l = update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d], beta, jac,
                                  xl, use_lin, wu, ws, wa, wz)
             out_nis[k, d] = nis
@@ -55,7 +61,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
     return total
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def _cholesky(a):
     """Lower Cholesky factor of a (in place); False if a is not positive definite."""
     n = a.shape[0]
@@ -77,7 +83,7 @@ def _cholesky(a):
     return True
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s,
                   xp, pp, m, ch, ct, dp, tmp):
     """One RTS step: the smoothed state of a block (x_s, p_s) from its filtered state and the
@@ -136,7 +142,7 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
             p_s[b, a] = v
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
     """RTS over blocks 0..K-1: x_s, p_s start from the last block's filtered (or given) values at
     index K-1 and are filled down to 0."""
@@ -148,7 +154,7 @@ def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
                       x_s[k], p_s[k], xp, w[0], w[1], w[2], w[3], w[4], w[5])
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def fixed_lag(t, x_f, p_f, j_out, k_out, t_out, tau_v, tau_d, q_v, q_d, xk, xk1, pk, pk1):
     """For each output i: the states at blocks k = k_out[i] and k + 1 smoothed with the blocks up
     to j = j_out[i] (RTS back from j's filtered state). With j <= k (no block after the output

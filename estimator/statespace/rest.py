@@ -27,18 +27,25 @@ def constant_fit_stats(blocks: Blocks) -> np.ndarray:
                            blocks.count[:, :, None].astype(float)], axis=2)
 
 
-def window_test(sums: np.ndarray, var: np.ndarray, vibration_m_s2: float, z: float = 5.0) -> np.ndarray:
-    """(M,) bool: each window's summed statistics (M, 3, 22) pass the rest test."""
+def constant_fit(sums: np.ndarray):
+    """(coefficients (M, 3, 5), residual sum of squares (M, 3), counts (M, 3)) of the
+    constant-state fit of each window's summed statistics (M, 3, 22)."""
     m = sums.shape[0]
     n5 = len(SUB)
     gram = np.zeros((m, 3, n5, n5))
     gram[:, :, _IU[0], _IU[1]] = sums[:, :, :15]
     gram = gram + np.triu(gram, 1).swapaxes(-1, -2)
     proj, syy, n = sums[:, :, 15:20], sums[:, :, 20], sums[:, :, 21]
-    ok = (n > 4 * n5).all(axis=1)
     scale = np.maximum(np.trace(gram, axis1=2, axis2=3), 1e-300)[..., None, None] * 1e-12
     beta = np.linalg.solve(gram + scale * np.eye(n5), proj[..., None])[..., 0]
-    resid = syy - np.einsum("mdi,mdi->md", proj, beta)
+    return beta, syy - np.einsum("mdi,mdi->md", proj, beta), n
+
+
+def window_test(sums: np.ndarray, var: np.ndarray, vibration_m_s2: float, z: float = 5.0) -> np.ndarray:
+    """(M,) bool: each window's summed statistics (M, 3, 22) pass the rest test."""
+    n5 = len(SUB)
+    beta, resid, n = constant_fit(sums)
+    ok = (n > 4 * n5).all(axis=1)
     dof = np.maximum(n - n5, 1.0)
     v = var[None, :] + vibration_m_s2 ** 2  # vibration counts as noise, in both tests
     steady = resid / dof <= v * (1.0 + z * np.sqrt(2.0 / dof))
