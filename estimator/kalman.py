@@ -33,7 +33,7 @@ from .statespace.params import StateSpaceParams
 from .statespace.rest import constant_fit_stats, window_test
 
 NOISE_FALLBACK_M2_S4 = 1e-4
-NOISE_FLOOR_M2_S4 = 1e-10
+NOISE_FLOOR_M2_S4 = 1e-8
 BASELINE_S = 2.0
 """The consistency test compares with the fit's typical level over about this long before."""
 MAX_STEP_BLOCKS = 256

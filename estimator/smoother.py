@@ -28,8 +28,8 @@ from .statespace.rest import rest_blocks
 from .grid import OutputGrid
 
 NOISE_FALLBACK_M2_S4 = 1e-4
-NOISE_FLOOR_M2_S4 = 1e-10
-"""No accelerometer is quieter than 1e-5 m/s^2 per sample; a noise-free simulation would make
+NOISE_FLOOR_M2_S4 = 1e-8
+"""No accelerometer is quieter than 1e-4 m/s^2 per sample; a noise-free simulation would make
 the filter numerically singular."""
 BASELINE_S = 1.0
 """The consistency test compares with the median fit over +-this many seconds."""

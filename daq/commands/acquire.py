@@ -54,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
             outcome = _run_with_plot(Session(settings, display=display, stop=stop, observers=(plot,)), plot)
         else:
             outcome = Session(settings, display=display, stop=stop).run()
+    if not settings.quiet:
+        for notice in outcome.notices:
+            print(f"rig acquire: {notice}", file=sys.stderr)
     print(outcome.summary())
     return outcome.exit_code
 

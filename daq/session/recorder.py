@@ -4,7 +4,6 @@ no rows come, so that a killed session leaves every row it took from the driver 
 before the kill."""
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
@@ -36,6 +35,8 @@ class Recorder:
     def __init__(self, path: Path, *, rig: RigInfo, attrs: dict[str, Any], methods: tuple[str, ...],
                  estimator_params: dict[str, str], overwrite: bool, calibration: Calibration | None = None) -> None:
         self._lock = threading.Lock()
+        self.notices: list[str] = []
+        """The live estimators' messages about the run, known once closed (also logged as events)."""
         self._apply = None
         est_rig = rig
         if calibration is not None:  # the estimator package (numba) is imported only when needed
@@ -108,23 +109,29 @@ class Recorder:
 
     def _end_threads(self) -> None:
         try:
-            if self._estimators is not None:
-                self._estimators.close()
+            self.finish_estimators()
         finally:
             self._stop.set()
             self._ticker.join()
 
+    def finish_estimators(self) -> None:
+        """Finish the live estimators (once): their last estimates, then their error and their
+        notices as events."""
+        est, self._estimators = self._estimators, None
+        if est is None:
+            return
+        est.close()
+        if est.error is not None:
+            exc = est.error
+            self.event("error", message=f"live estimators stopped: {type(exc).__name__}: {exc}")
+        for notice in est.notices:
+            self.event("estimator", message=notice)
+            self.notices.append(notice)
+
     def close(self) -> None:
-        """Finish the estimators (their error, if any, is recorded as an event) and close the
-        file complete."""
+        """Finish the estimators (if the session has not) and close the file complete."""
         try:
             self._end_threads()
-            if self._estimators is not None and self._estimators.error is not None:
-                exc = self._estimators.error
-                self.event("error", message=f"live estimators stopped: {type(exc).__name__}: {exc}")
-            for notice in self._estimators.notices if self._estimators is not None else ():
-                self.event("estimator", message=notice)
-                print(f"rig acquire: {notice}", file=sys.stderr)
         finally:
             with self._lock:
                 self._writer.close()

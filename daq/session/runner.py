@@ -4,6 +4,7 @@ periodically if asked, reconnect after a lost link if allowed, and on every way 
 discs and close the file (docs/acquisition.md)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -61,6 +62,8 @@ class Outcome:
     gaps: int
     lost_rows: int
     path: Path
+    notices: tuple[str, ...] = ()
+    """The live estimators' one-line messages about the run (e.g. why there is no rate)."""
 
     def summary(self) -> str:
         return (f"{self.path}: {self.samples} samples, {self.recorded_s:.2f} s at speed, {self.gaps} gaps "
@@ -195,9 +198,10 @@ class Session:
             detail["can_frames_logged"] = self._can_log.frames
             if self._can_log.failure:
                 detail["can_log_failure"] = self._can_log.failure
+        rec.finish_estimators()  # their last estimates and notices before the stop event
         rec.event("stop", self.book.last_t_s, **detail)
         rec.close()
-        return outcome
+        return dataclasses.replace(outcome, notices=tuple(rec.notices))
 
     def _exit_code(self, status: str) -> int:
         if status == "completed":

@@ -15,3 +15,7 @@ NB = 8
 PAIRS = 9
 """(value, derivative) pairs: f, Omega and b per axis or disc; state i pairs with i + 3."""
 PAIR_FIRST = (0, 1, 2, 6, 7, 8, 12, 13, 14)
+
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""numba's fast-math flags for the kernels: every one but "no NaN" and "no infinity", which
+would let the compiler drop the kernels' checks for them."""

@@ -21,12 +21,12 @@ import math
 import numba
 import numpy as np
 
-from .layout import NB, NX, PAIR_FIRST
+from .layout import FASTMATH, NB, NX, PAIR_FIRST
 
 _PAIR_FIRST = np.array(PAIR_FIRST, np.int64)
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def predict(x, p, dt, tau_v, tau_d, q_v, q_d, m):
     """x, P advanced by dt in place; m (NX, NX) is scratch and holds Phi P on return."""
     n = x.shape[0]
@@ -66,7 +66,7 @@ def predict(x, p, dt, tau_v, tau_d, q_v, q_d, m):
         p[j, j] += q * dt
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, jac):
     """beta (NB,): disc d's basis coefficients for state x over a block of half-length h (s) with
     mean disc rate w and its slope wdot; jac (NB, NX) their Jacobian. The body's angular
@@ -140,7 +140,7 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, j
             jac[a, 9 + j] = j_al[a, j]
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def _solve(a, rhs):
     """Solve a z = rhs in place (Gaussian elimination, partial pivoting): a is destroyed, rhs
     becomes z. Returns log |det a| (-inf if singular)."""
@@ -180,7 +180,7 @@ def _solve(a, rhs):
     return logdet
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def update_disc(x, p, gram, proj, syy, count, var, beta, jac, x_lin, use_lin, work_u, work_s, work_a, work_z):
     """One disc's block in information form: P <- P - P B' (var I + G S)^-1 G B P with S = B P B',
     x <- x + P B' (var I + G S)^-1 (g - G beta). beta, jac are the measurement at the linearisation
@@ -260,7 +260,7 @@ def update_disc(x, p, gram, proj, syy, count, var, beta, jac, x_lin, use_lin, wo
     return quad, ll
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def update_zero(x, p, first, last, var):
     """States first..last-1 measured as 0 with variance var (at rest; or a weak prior)."""
     n = x.shape[0]

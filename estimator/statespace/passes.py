@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-from .layout import NB, NX
+from .layout import FASTMATH, NB, NX
 from .model import measurement, predict, update_disc, update_zero
 
 QUADRATIC_RATE_VAR = 0.1 ** 2
@@ -15,7 +15,7 @@ QUADRATIC_RATE_VAR = 0.1 ** 2
 this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms too."""
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
             var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, out_x, out_p, out_nis, out_ll):
     """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
@@ -61,7 +61,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
     return total
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def _cholesky(a):
     """Lower Cholesky factor of a (in place); False if a is not positive definite."""
     n = a.shape[0]
@@ -83,7 +83,7 @@ def _cholesky(a):
     return True
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s,
                   xp, pp, m, ch, ct, dp, tmp):
     """One RTS step: the smoothed state of a block (x_s, p_s) from its filtered state and the
@@ -95,7 +95,7 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
             pp[a, b] = p_f[a, b]
     predict(xp, pp, dt, tau_v, tau_d, q_v, q_d, m)  # m = Phi P_f
     jitter = 0.0
-    while True:
+    for _ in range(12):
         for a in range(n):
             for b in range(n):
                 ch[a, b] = pp[a, b]
@@ -103,6 +103,12 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
         if _cholesky(ch):
             break
         jitter = 1e-12 * max(1.0, np.trace(pp) / n) if jitter == 0.0 else jitter * 100.0
+    else:  # not a covariance any more (NaN): the smoothed state is the filtered one
+        for a in range(n):
+            x_s[a] = x_f[a]
+            for b in range(n):
+                p_s[a, b] = p_f[a, b]
+        return
     # C' = P_p^-1 (Phi P_f): solve with the factor, column by column
     for a in range(n):
         for b in range(n):
@@ -142,7 +148,7 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
             p_s[b, a] = v
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
     """RTS over blocks 0..K-1: x_s, p_s start from the last block's filtered (or given) values at
     index K-1 and are filled down to 0."""
@@ -154,7 +160,7 @@ def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
                       x_s[k], p_s[k], xp, w[0], w[1], w[2], w[3], w[4], w[5])
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def fixed_lag(t, x_f, p_f, j_out, k_out, t_out, tau_v, tau_d, q_v, q_d, xk, xk1, pk, pk1):
     """For each output i: the states at blocks k = k_out[i] and k + 1 smoothed with the blocks up
     to j = j_out[i] (RTS back from j's filtered state). With j <= k (no block after the output
