@@ -2,18 +2,19 @@
 settling after a 1 m/s^2 step) and accuracy (RMS error, ratio to the Cramer-Rao bound)."""
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
+from cluster import Task, Where, connect, run_tasks, values
 
 from .configs import Config, bench_configs
 from .machine import machine_info
 from .metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s, span_s, step_response
 from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up, yardstick_rows_per_s
-from .scenes import STEP_AT_S, SimRun, build_scene, simulate, step_run
+from .scenes import STEP_AT_S, STEP_DURATION_S, SimRun, build_scene, simulate, step_run
 
 BENCH_SCENES = ("white-noise-4k", "quadcopter", "paper-table1")
 QUICK_DURATION_S = {"white-noise-4k": 10.0, "quadcopter": 12.0, "paper-table1": 20.0}
@@ -24,16 +25,20 @@ FINE_ROWS = {"fixed": 8, "quarter-turn": 1}
 
 @dataclass(frozen=True)
 class BenchPlan:
-    """What a benchmark run covers: the configurations and how many timed passes each gets."""
+    """What a benchmark run covers: the configurations, how many timed passes each gets, and
+    the scenes (name, length in seconds or None for the scene file's own)."""
 
     quick: bool
     repeats: int
     configs: list[Config]
+    scenes: tuple[tuple[str, float | None], ...] = tuple((name, None) for name in BENCH_SCENES)
+    step_duration_s: float = STEP_DURATION_S
 
 
 def plan(quick: bool) -> BenchPlan:
-    """The full grid (five timed passes) or the quick one (three)."""
-    return BenchPlan(quick, 3 if quick else 5, bench_configs(quick))
+    """The full grid (five timed passes) or the quick one (three, shorter scenes)."""
+    scenes = tuple((name, QUICK_DURATION_S[name] if quick else None) for name in BENCH_SCENES)
+    return BenchPlan(quick, 3 if quick else 5, bench_configs(quick), scenes)
 
 
 def sampling_key(run: SimRun) -> str:
@@ -82,23 +87,42 @@ def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: i
     }
 
 
-def run_bench(quick: bool = False, *, progress: bool = True) -> list[dict]:
-    """All records of the benchmark (one per configuration and scene)."""
+@functools.lru_cache(maxsize=4)
+def scene_run(name: str, duration_s: float | None) -> SimRun:
+    """A bench scene simulated whole, once per process (the same in every process: seeded)."""
+    return simulate(name, build_scene(name, {"duration_s": duration_s} if duration_s is not None else None))
+
+
+@functools.lru_cache(maxsize=2)
+def step_runs(duration_s: float) -> dict[str, SimRun]:
+    """The step scenes of both samplings, once per process."""
+    return {"fixed": step_run(4000.0, duration_s), "quarter-turn": step_run("quarter-turn", duration_s)}
+
+
+@functools.lru_cache(maxsize=1)
+def machine(repeats: int) -> dict:
+    """This machine and its yardstick, measured once per process (a cluster's records each say
+    where their throughput was timed)."""
+    return dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(repeats))
+
+
+def config_records(cfg: Config, p: BenchPlan) -> list[dict]:
+    """One task: cfg's records on every scene of the plan, its latency from the step scenes."""
+    runs = [scene_run(name, duration_s) for name, duration_s in p.scenes]
+    measured = machine(p.repeats)
+    warm_up(cfg, runs[0])
+    lat = {key: latency(cfg, step) for key, step in step_runs(p.step_duration_s).items()}
+    return [record(cfg, run, *lat[sampling_key(run)], p.repeats, measured) for run in runs]
+
+
+def run_bench(quick: bool = False, *, progress: bool = True, where: Where = Where()) -> list[dict]:
+    """All records of the benchmark (one per configuration and scene, in the plan's order),
+    each configuration a task run where `where` says."""
     p = plan(quick)
-    machine = dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(p.repeats))
-    runs = [simulate(name, build_scene(name, {"duration_s": QUICK_DURATION_S[name]} if quick else None))
-            for name in BENCH_SCENES]
-    steps = {"fixed": step_run(4000.0), "quarter-turn": step_run("quarter-turn")}
-    records = []
-    with tqdm(total=len(p.configs) * len(runs), unit="run", desc="rig bench", disable=None if progress else True) as bar:
-        for cfg in p.configs:
-            warm_up(cfg, runs[0])
-            lat = {key: latency(cfg, step) for key, step in steps.items()}
-            for run in runs:
-                bar.set_postfix_str(f"{cfg.label} on {run.name}")
-                records.append(record(cfg, run, *lat[sampling_key(run)], p.repeats, machine))
-                bar.update()
-    return records
+    tasks = [Task(cfg.label, config_records, (cfg, p)) for cfg in p.configs]
+    with connect(where, n_tasks=len(tasks), what="rig bench") as pool:
+        outcomes = run_tasks(pool, tasks, progress=progress, desc="rig bench", unit="config")
+    return [r for records in values(outcomes) for r in records]
 
 
 def write_results(records: list[dict], path: Path) -> None:

@@ -4,7 +4,11 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import sys
 from pathlib import Path
+
+from cluster import add_arguments as add_cluster_arguments, where_from_args
+from rigcore.errors import UserError
 
 from .conditions import conditions
 from .machine import machine_info, machine_line
@@ -24,10 +28,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, metavar="FILE", help="also write every point as JSON")
     ap.add_argument("--only", action="append", metavar="CONDITION",
                     choices=[c.name for c in conditions()], help="run only this condition (repeatable)")
+    add_cluster_arguments(ap, "values of the conditions")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     duration_s = args.duration or (4.0 if args.quick else 12.0)
-    points, delays = run_sweeps(args.quick, duration_s=duration_s, only=args.only, progress=not args.quiet)
+    try:
+        points, delays = run_sweeps(args.quick, duration_s=duration_s, only=args.only, progress=not args.quiet,
+                                    where=where_from_args(args))
+    except UserError as exc:
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return exc.exit_status
     bounds = boundaries(points, args.quick)
     machine = machine_line(machine_info())
     args.figures.mkdir(parents=True, exist_ok=True)

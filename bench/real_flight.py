@@ -3,11 +3,13 @@ IMU log replayed through three discs at 100 rad/s with ADXL355-class sensors) ag
 own specific force; written as docs/real-flight.md by `rig bench --real-flight -o docs`."""
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+
+from cluster import Task, Where, connect, run_tasks, values
 
 from .configs import Config, bench_methods, config
 from .machine import machine_info, machine_line
@@ -52,14 +54,25 @@ def _row(cfg: Config, note: str, run: SimRun) -> dict:
             "valid": float(ok.sum() / span.sum()) if span.any() else 0.0}
 
 
-def real_flight_rows(progress: bool = True) -> tuple[SimRun, list[dict]]:
-    run = simulate(SCENE, build_scene(SCENE))
+@functools.lru_cache(maxsize=1)
+def flight_run() -> SimRun:
+    """The real-flight scene simulated whole, once per process."""
+    return simulate(SCENE, build_scene(SCENE))
+
+
+def flight_row(cfg: Config, note: str) -> dict:
+    """One task: one configuration's row of the table."""
+    run = flight_run()
+    warm_up(cfg, run)
+    return _row(cfg, note, run)
+
+
+def real_flight_rows(progress: bool = True, where: Where = Where()) -> tuple[SimRun, list[dict]]:
+    run = flight_run()
     var = float(np.mean(noise_var_m2_s4(run.scene)))
-    rows = []
-    for cfg, note in tqdm(real_flight_configs(var), desc="real flight", unit="config",
-                          disable=None if progress else True):
-        warm_up(cfg, run)
-        rows.append(_row(cfg, note, run))
+    tasks = [Task(cfg.label, flight_row, (cfg, note)) for cfg, note in real_flight_configs(var)]
+    with connect(where, n_tasks=len(tasks), what="rig bench --real-flight") as pool:
+        rows = values(run_tasks(pool, tasks, progress=progress, desc="real flight", unit="config"))
     return run, rows
 
 
@@ -95,8 +108,8 @@ def real_flight_markdown(run: SimRun, rows: list[dict], command: str, machine: s
     return "\n".join(lines) + "\n"
 
 
-def write_real_flight(out_dir: Path, command: str, progress: bool = True) -> Path:
-    run, rows = real_flight_rows(progress)
+def write_real_flight(out_dir: Path, command: str, progress: bool = True, where: Where = Where()) -> Path:
+    run, rows = real_flight_rows(progress, where)
     path = out_dir / "real-flight.md"
     path.write_text(real_flight_markdown(run, rows, command, machine_line(machine_info())), encoding="utf-8")
     return path

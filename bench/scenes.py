@@ -29,6 +29,7 @@ STEP_AT_S = 1.5
 """The step scene: specific force (0, 0, g) until STEP_AT_S (longer than the longest window of the
 benchmark, 16 turns), then STEP_M_S2 more on every axis."""
 STEP_KNOT_S = 2.5e-4
+STEP_DURATION_S = STEP_AT_S + 4.0
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -108,7 +109,7 @@ def simulate(name: str, scene: Scene) -> SimRun:
                   make_motion(scene.motion, scene.seed))
 
 
-def step_run(sampling, duration_s: float = STEP_AT_S + 4.0) -> SimRun:
+def step_run(sampling, duration_s: float = STEP_DURATION_S) -> SimRun:
     """The noise-free 1 m/s^2 step scene (white-noise-4k's rig, noise off) with the given sampling."""
     g = STANDARD_GRAVITY_M_S2
     t = np.arange(0.0, duration_s + 2 * STEP_KNOT_S, STEP_KNOT_S)

@@ -2,13 +2,14 @@
 on every estimate, and the failure boundary (where the error first exceeds twice its floor)."""
 from __future__ import annotations
 
+import functools
 import math
 import traceback
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
+from cluster import Task, Where, connect, run_tasks, values
 from estimator.flags import Invalid
 
 from .conditions import Condition, conditions
@@ -74,17 +75,37 @@ def reason_fractions(est) -> dict:
     return {f.name: float(np.sum((est.reason & int(f)) != 0) / n) for f in Invalid if np.any(est.reason & int(f))}
 
 
-def group_delays() -> dict[str, float]:
-    """Each sweep configuration's group delay on the step scene of its sampling (kalman's CRB span)."""
+@functools.lru_cache(maxsize=2)
+def _step(sampling) -> SimRun:
+    return step_run(sampling)
+
+
+def group_delay(method: str) -> float:
+    """One task: a sweep configuration's group delay on the step scene of its sampling (kalman's CRB span)."""
     from .benchmark import latency
 
-    steps = {}
-    out = {}
-    for method, (cfg, sampling) in SWEEP_METHODS.items():
-        if sampling not in steps:
-            steps[sampling] = step_run(sampling)
-        out[method] = latency(cfg, steps[sampling])[0]
-    return out
+    cfg, sampling = SWEEP_METHODS[method]
+    return latency(cfg, _step(sampling))[0]
+
+
+_WARMED: set[str] = set()
+"""The methods whose kernels this process has compiled (or loaded from numba's cache)."""
+
+
+def sweep_value(name: str, quick: bool, value, methods: list[str], duration_s: float,
+                delays: dict[str, float]) -> list[Point]:
+    """One task: every method at one value of the condition `name`, on runs simulated here."""
+    cond = next(c for c in conditions(quick) if c.name == name)
+    runs, points = {}, []
+    for method in methods:
+        sampling = SWEEP_METHODS[method][1]
+        if sampling not in runs:
+            runs[sampling] = cond.run(value, sampling, duration_s)
+        if method not in _WARMED:
+            warm_up(SWEEP_METHODS[method][0], runs[sampling])
+            _WARMED.add(method)
+        points.append(evaluate(cond, value, method, runs[sampling], delays[method]))
+    return points
 
 
 def evaluate(cond: Condition, value, method: str, run: SimRun, delay_s: float) -> Point:
@@ -108,31 +129,24 @@ def evaluate(cond: Condition, value, method: str, run: SimRun, delay_s: float) -
 
 
 def run_sweeps(quick: bool = False, *, duration_s: float | None = None, methods=None, only=None,
-               delays: dict[str, float] | None = None, progress: bool = True) -> tuple[list[Point], dict[str, float]]:
+               delays: dict[str, float] | None = None, progress: bool = True,
+               where: Where = Where()) -> tuple[list[Point], dict[str, float]]:
     """Every condition, every value, every method; scenes of duration_s (default 4 s quick, 12 s).
-    Returns the points and each method's group delay (measured unless `delays` gives them)."""
+    Returns the points (in that order) and each method's group delay (measured unless `delays`
+    gives them). Each delay and each value of a condition is a task run where `where` says."""
     duration_s = duration_s or (4.0 if quick else 12.0)
     methods = list(methods or SWEEP_METHODS)
     conds = [c for c in conditions(quick) if only is None or c.name in only]
-    total = sum(len(c.points) for c in conds) * len(methods)
-    delays = delays or group_delays()
-    points = []
-    warmed = set()
-    with tqdm(total=total, unit="point", desc="stability", disable=None if progress else True) as bar:
-        for cond in conds:
-            for value in cond.points:
-                runs = {}
-                for method in methods:
-                    sampling = SWEEP_METHODS[method][1]
-                    if sampling not in runs:
-                        runs[sampling] = cond.run(value, sampling, duration_s)
-                    if method not in warmed:
-                        warm_up(SWEEP_METHODS[method][0], runs[sampling])
-                        warmed.add(method)
-                    bar.set_postfix_str(f"{cond.name}={value:g} {method}")
-                    points.append(evaluate(cond, value, method, runs[sampling], delays[method]))
-                    bar.update()
-    return points, delays
+    n_tasks = sum(len(c.points) for c in conds) + (0 if delays else len(SWEEP_METHODS))
+    with connect(where, n_tasks=n_tasks, what="the stability sweep") as pool:
+        if not delays:
+            tasks = [Task(f"group delay of {m}", group_delay, (m,)) for m in SWEEP_METHODS]
+            delays = dict(zip(SWEEP_METHODS, values(run_tasks(pool, tasks, progress=progress, desc="group delays",
+                                                              unit="method"))))
+        tasks = [Task(f"{c.name}={value:g}", sweep_value, (c.name, quick, value, methods, duration_s, delays))
+                 for c in conds for value in c.points]
+        outcomes = run_tasks(pool, tasks, progress=progress, desc="stability", unit="value")
+    return [p for points in values(outcomes) for p in points], delays
 
 
 @dataclass(frozen=True)

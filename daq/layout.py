@@ -803,10 +803,13 @@ class EstimatesWriter(_ClosesOnExit):
         self._tables = {m: _Table(est.create_group(m), _ESTIMATE_COLUMNS, 4096, "gzip") for m in methods}
 
     def append(self, method: str, est) -> None:
-        self._tables[method].append({
+        self._append_columns(method, {
             "t": est.t_s, "accel": est.accel_m_s2, "omega": est.omega_rad_s,
             "valid": est.valid.astype(np.uint8), "reason": est.reason.astype(np.uint32),
         })
+
+    def _append_columns(self, method: str, columns: dict[str, np.ndarray]) -> None:
+        self._tables[method].append(columns)
         if self._tables[method]._pending_rows >= 4096:
             self._tables[method].write_pending()
 
@@ -855,6 +858,29 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
         g = f[key]
         n = min(g[c].shape[0] for c in _ESTIMATE_COLUMNS)
         return {c: g[c][:n] for c in _ESTIMATE_COLUMNS}
+
+
+_OWN_ROOT_ATTRS = ("format", "format_version", "software_version", "created_unix_s")
+
+
+def concat_estimates(parts: list[Path], dst: Path, *, overwrite: bool = False, chunk_rows: int = 65536) -> dict[str, int]:
+    """Write at `dst` one estimates file holding, method by method, the estimates of `parts` (the
+    outputs of one run over consecutive spans of a log) in order, with the first part's
+    attributes; returns the estimates per method. Streams: memory does not grow with the parts."""
+    with _open_estimates_file(parts[0]) as f:
+        attrs = {k: json.loads(_get_text(f.attrs, k) or "null") for k in f.attrs if k not in _OWN_ROOT_ATTRS}
+    methods = attrs["methods"]
+    counts = dict.fromkeys(methods, 0)
+    with EstimatesWriter(dst, methods=methods, attrs=attrs, overwrite=overwrite) as out:
+        for part in parts:
+            with _open_estimates_file(part) as f:
+                for method in methods:
+                    g = f[f"estimates/{method}"]
+                    n = min(g[c].shape[0] for c in _ESTIMATE_COLUMNS)
+                    for a in range(0, n, chunk_rows):
+                        out._append_columns(method, {c: g[c][a:min(a + chunk_rows, n)] for c in _ESTIMATE_COLUMNS})
+                    counts[method] += n
+    return counts
 
 
 def estimate_methods_in(path: str | os.PathLike) -> list[str]:

@@ -10,6 +10,8 @@ import enum
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import numpy as np
+
 from .base import Estimator
 
 
@@ -69,3 +71,8 @@ class MethodSpec:
     response: Callable[[Any, float, Timing], complex] | None = None
     """`response(params, f_hz, timing)`: the closed-form response of the estimate to a body
     acceleration at f_hz, at the instant the estimate refers to (1 at DC); None: no closed form."""
+    restarts: Callable[[Any, np.ndarray], np.ndarray] | None = None
+    """`restarts(params, t_s)`: for consecutive sample times, True at each row (never the first)
+    where an estimator started afresh gives from there on exactly, bit for bit, the estimates of
+    one fed since the start, so a long log can be processed in spans that start there; None: the
+    method's state spans the record (a rate calibration, a recursive filter, a smoother)."""

@@ -115,9 +115,20 @@ def _response(params: StrapdownParams, f_hz: float, timing: Timing) -> complex:
     return complex(1.0 if params.rate_hz is None else np.sinc(f_hz / params.rate_hz))
 
 
+def _restarts(params: StrapdownParams, t_s: np.ndarray) -> np.ndarray:
+    """Every sample (no averaging), else the first sample of each interval: an interval's mean,
+    gap and saturation flags come from its own samples only."""
+    out = np.ones(len(t_s), bool)
+    if params.rate_hz is not None:
+        k = np.floor(np.asarray(t_s, np.float64) * params.rate_hz)  # as _bins computes the interval
+        out[1:] = k[1:] != k[:-1]
+    out[:1] = False
+    return out
+
+
 SPEC = MethodSpec(
     name="strapdown", estimator=StrapdownEstimator, params=StrapdownParams,
     summary="the paper's baseline: accelerometers fixed along X, Y, Z read directly (feed the fixed "
             "accelerometers as the batch's accel columns)",
     style=ChartStyle("D", "tab:gray"), inputs=Inputs.FIXED,
-    span_s=_span_s, response=_response)
+    span_s=_span_s, response=_response, restarts=_restarts)

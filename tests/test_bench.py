@@ -98,10 +98,8 @@ def test_demod_on_white_noise_is_near_the_bound_and_quarter_turn_far_above_it(wh
 def small_plan(monkeypatch):
     """A two-configuration, short-scene benchmark (the full grid is for the command itself)."""
     cfgs = [config("demod", window_turns=1), config("strapdown", rate_hz=100.0)]
-    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs))
-    monkeypatch.setattr(benchmark, "step_run", lambda sampling: step_run(sampling, duration_s=STEP_AT_S + 1.0))
-    monkeypatch.setattr(benchmark, "QUICK_DURATION_S", {"white-noise-4k": 3.0, "quadcopter": 3.0,
-                                                        "paper-table1": 5.0})
+    scenes = (("white-noise-4k", 3.0), ("quadcopter", 3.0), ("paper-table1", 5.0))
+    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs, scenes, STEP_AT_S + 1.0))
 
 
 def test_rig_bench_writes_results_charts_and_summary(small_plan, tmp_path, capsys):

@@ -98,20 +98,25 @@ def test_reprocess_writes_a_new_file_and_leaves_the_input_alone(tmp_path):
     assert r.returncode == 2 and "input" in r.stderr
 
 
-def test_reprocess_several_inputs_in_parallel(tmp_path):
+def test_reprocess_several_inputs_in_parallel_equals_one_at_a_time(tmp_path):
+    """-j 2: two worker processes of a Dask LocalCluster, the code path of a cluster."""
     runs = []
     for seed in (1, 2):
         p = tmp_path / f"run{seed}.h5"
         assert main(["sim", str(SCENES / "paper-table1.toml"), "-o", str(p), "--duration", "2",
                      "--seed", str(seed), "--quiet"]) == 0
         runs.append(str(p))
-    outdir = tmp_path / "est"
+    outdir, serial = tmp_path / "est", tmp_path / "serial"
     outdir.mkdir()
+    serial.mkdir()
     assert main(["reprocess", *runs, "-j", "2", "-o", str(outdir), "--quiet"]) == 0
     outs = sorted(p.name for p in outdir.iterdir())
     assert outs == ["run1.est.h5", "run2.est.h5"]
     with h5py.File(outdir / "run1.est.h5") as a, h5py.File(outdir / "run2.est.h5") as b:
         assert not np.array_equal(a["estimates/quarter-turn/accel"][()], b["estimates/quarter-turn/accel"][()])
+    assert main(["reprocess", *runs, "-o", str(serial), "--quiet"]) == 0
+    for name in outs:
+        assert dataset_digest(outdir / name) == dataset_digest(serial / name)
 
 
 def test_reprocess_of_a_corrupt_file_is_exit_2(tmp_path):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from estimator import Inputs, method_specs
+from estimator import Estimates, Inputs, make_params, method_spec, method_specs
 from estimator_support import fixed_batch, run, run_chunked, simulate, simulate_modified
 from rigcore.batch import SampleBatch
 
@@ -93,3 +93,29 @@ def test_the_inputs_exercise_what_they_should():
     early = stopped.reason[stopped.t_s < 0.5]
     assert (early & Invalid.DISC_STOPPED).all() and (early == Invalid.DISC_STOPPED).sum() >= 4
     assert (stopped.reason & Invalid.NO_TURN).any() and stopped.valid.any()
+
+
+RESTARTING = [case for case, (method, *_rest) in INPUTS.items() if method_spec(method).restarts is not None]
+
+
+@pytest.mark.parametrize("case", RESTARTING)
+def test_spans_started_where_the_method_says_give_the_same_estimates_bit_for_bit(case):
+    """A method that declares restart rows (`MethodSpec.restarts`): fresh estimators on spans
+    starting at such rows give, concatenated, exactly the estimates of one run over the whole."""
+    method, rig, batch, params = INPUTS[case]
+    can = method_spec(method).restarts(make_params(method, **params), batch.t_s)
+    assert not can[0] and can.sum() > 10
+    rows = np.flatnonzero(can)
+    cuts = [0, *rows[[1, len(rows) // 3, len(rows) // 3 + 1, len(rows) - 2]], len(batch)]
+    parts = [run(method, rig, batch.slice(a, b), **params) for a, b in zip(cuts[:-1], cuts[1:])]
+    ref, got = _one_shot(case), Estimates.concat(parts)
+    assert len(got) == len(ref) > 20
+    for f in FIELDS + ("valid", "reason"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+    # a cut anywhere else need not reproduce the whole run: the rule is what makes the split exact
+    if params.get("rate_hz"):
+        wrong = rows[len(rows) // 2] + 1
+        split = Estimates.concat([run(method, rig, batch.slice(0, wrong), **params),
+                                  run(method, rig, batch.slice(wrong, len(batch)), **params)])
+        assert len(split) != len(ref) or not np.array_equal(split.accel_m_s2, ref.accel_m_s2, equal_nan=True)
+

@@ -20,8 +20,9 @@ BELOW = {
     "drivers": {"rigcore", "wire"},
     "mock_hw": {"rigcore", "wire"},
     "estimator": {"rigcore"},
-    "bench": {"rigcore", "estimator", "mock_hw"},
-    "daq": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench"},
+    "cluster": {"rigcore"},
+    "bench": {"rigcore", "estimator", "mock_hw", "cluster"},
+    "daq": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench", "cluster"},
 }
 """Project package -> the project packages it may import."""
 PACKAGES = sorted(p.parent.name for p in REPO.glob("*/__init__.py"))

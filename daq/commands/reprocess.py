@@ -2,17 +2,19 @@
 from __future__ import annotations
 
 import argparse
-import os
+import functools
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Callable
 
 from tqdm import tqdm
 
+from cluster import add_arguments as add_cluster_arguments, where_from_args
 from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
 from daq.logfiles import check_output
-from estimator import Inputs, make_estimator, method_names, method_params, method_spec
+from daq.reprocess_tasks import LogJob, execute, note, spans_of
+from estimator import Inputs, make_estimator, make_params, method_names, method_params, method_spec
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
@@ -32,7 +34,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="any estimator parameter (docs/estimators.md), repeatable; goes to the methods that have it")
     p.add_argument("-o", "--output", type=Path,
                    help="output file (one input) or existing directory (several); default RUN.est.h5 beside each input")
-    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="inputs processed in parallel")
+    add_cluster_arguments(p, "logs")
+    p.add_argument("--span-s", type=float, metavar="S",
+                   help="also split each log into spans of about S seconds, a task each, where every method allows "
+                        "it (strapdown: docs/cluster.md); default: one task per log")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--cal", type=Path, metavar="CAL.toml",
@@ -84,17 +89,25 @@ def _outputs(args: argparse.Namespace) -> list[Path]:
     return [args.output / (p.stem + ".est.h5") for p in args.inputs]
 
 
+def _warn(message: str) -> None:
+    print(f"rig reprocess: warning: {message}", file=sys.stderr)
+
+
 def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
-                   overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
-    """Stream `src` through each method into `dst`; returns estimates written per method. With
-    `calibration` (a calibration file of the log's rig), the samples the estimators see are
-    calibrated (not the fixed accelerometers of the reference, which have no discs). A damaged log
-    (a chunk whose checksum fails) is refused before any work."""
+                   overwrite: bool = False, progress: bool = True, calibration: Path | None = None,
+                   rows: tuple[int, int] | None = None, verify: bool = True,
+                   warn: Callable[[str], None] = _warn) -> dict[str, int]:
+    """Stream `src` (or its `rows` start to stop) through each method into `dst`; returns
+    estimates written per method. With `calibration` (a calibration file of the log's rig), the
+    samples the estimators see are calibrated (not the fixed accelerometers of the reference,
+    which have no discs). A damaged log (a chunk whose checksum fails) is refused before any
+    work, unless `verify` is off (a span other than a log's first: that one verifies)."""
     counts = {m: 0 for m in methods}
     with LogReader(src) as log:
         if log.warning:
-            print(f"rig reprocess: warning: {log.warning}", file=sys.stderr)
-        log.verify(progress=progress)
+            warn(log.warning)
+        if verify:
+            log.verify(progress=progress)
         rig = log.rig_info
         if rig is None:
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
@@ -106,11 +119,12 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
         if cal is not None:
             attrs["calibration"] = calibration_json(cal)
         sources = {_source(m) for m in methods}
-        streams = {src_name: log.iter_batches(CHUNK_ROWS, accel_from=src_name) for src_name in sources}
+        start, stop = rows or (0, log.n_samples)
+        streams = {src_name: log.iter_batches(CHUNK_ROWS, start, stop, accel_from=src_name) for src_name in sources}
         if cal is not None and "samples" in streams:
             streams["samples"] = (apply_calibration(b, cal) for b in streams["samples"])
         with EstimatesWriter(dst, methods=methods, attrs=attrs, overwrite=overwrite) as out, \
-                tqdm(total=log.n_samples, unit="samples", unit_scale=True,
+                tqdm(total=stop - start, unit="samples", unit_scale=True,
                      disable=None if progress else True, desc=src.name, leave=False) as bar:
             for chunk in zip(*streams.values()):
                 batches = dict(zip(streams, chunk))
@@ -126,14 +140,31 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
     return counts
 
 
-def _job(item: tuple) -> tuple[Path, dict[str, int]]:
-    src, dst, methods, params, overwrite, progress, calibration = item
-    return dst, reprocess_file(src, dst, methods, params, overwrite=overwrite, progress=progress,
-                               calibration=calibration)
+def _log_task(src: Path, dst: Path, options: dict, *, methods: list[str], params: dict,
+              calibration: Path | None) -> tuple[dict, list[str]]:
+    """One task: a log, or a span of it, into `dst`; its counts and the warnings it had."""
+    warnings: list[str] = []
+    counts = reprocess_file(src, dst, methods, params, calibration=calibration, warn=warnings.append, **options)
+    return counts, warnings
+
+
+def _restart_rules(methods: list[str], params: dict, span_s: float | None) -> list | None:
+    """The methods' restart rules for --span-s, or None: logs are processed whole."""
+    if span_s is None:
+        return None
+    if not span_s > 0:
+        raise UserError("--span-s must be positive")
+    whole = [m for m in methods if method_spec(m).restarts is None]
+    if whole:
+        note("rig reprocess", f"--span-s: {', '.join(whole)} needs each log whole (its state spans the record): "
+                              "one task per log")
+        return None
+    return [functools.partial(method_spec(m).restarts, make_params(m, **_for_method(m, params))) for m in methods]
 
 
 def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys(args.method or ["quarter-turn"]))
+    where = where_from_args(args)
     params = _params(args)
     _check_params(methods, params)
     outputs = _outputs(args)
@@ -149,15 +180,8 @@ def run(args: argparse.Namespace) -> int:
             with LogReader(src) as log:
                 if log.rig_info is not None:
                     check_rig(cal, log.rig_info, f"{args.cal} (for {src})")
-    items = [(s, d, methods, params, args.overwrite, not args.quiet, args.cal) for s, d in zip(args.inputs, outputs)]
-    if args.jobs < 1:
-        raise UserError("-j must be at least 1")
-    if args.jobs == 1 or len(items) == 1:
-        results = map(_job, items)
-    else:
-        pool = ProcessPoolExecutor(max_workers=min(args.jobs, len(items), os.cpu_count() or 1))
-        results = pool.map(_job, items)
-    for dst, counts in results:
-        summary = ", ".join(f"{m}: {n} estimates" for m, n in counts.items())
-        print(f"{dst}: {summary}")
-    return 0
+    rules = _restart_rules(methods, params, args.span_s)
+    jobs = [LogJob(src, dst, spans_of(src.absolute(), rules, args.span_s)) for src, dst in zip(args.inputs, outputs)]
+    work = functools.partial(_log_task, methods=methods, params=params,
+                             calibration=args.cal.absolute() if args.cal is not None else None)
+    return execute(jobs, where, work, overwrite=args.overwrite, progress=not args.quiet)
