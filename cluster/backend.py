@@ -16,6 +16,9 @@ from rigcore.errors import UserError
 INSTALL_HINT = "pip install 'rig-bench[cluster]' (or: pip install 'dask[distributed]')"
 CONNECT_TIMEOUT_S = 60.0
 """How long a client tries to reach a scheduler before giving up."""
+LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+"""Dask settings of -j N's workers: no statistical profiler (it interrupts the task's thread
+every 10 ms to sample its stack, for the dashboard's profile page alone)."""
 SAME_VERSIONS = ("rig-bench", "numpy", "numba", "scipy", "h5py")
 """Packages whose versions decide the results bit for bit: a worker must have the client's."""
 
@@ -105,17 +108,25 @@ def connect(where: Where, *, n_tasks: int, what: str) -> Iterator[Pool]:
     if where.scheduler is None and min(where.jobs, n_tasks) <= 1:
         yield Pool()
         return
-    distributed = _distributed(f"{what} " + ("--scheduler" if where.scheduler else f"-j {where.jobs}"))
-    with contextlib.ExitStack() as stack:
-        if where.scheduler is not None:
-            client = stack.enter_context(_client_of(distributed, where.scheduler))
-            check_versions(client)
-            description = f"the cluster of {client.scheduler.address}"
-        else:
-            n = min(where.jobs, n_tasks)
-            cluster = stack.enter_context(distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-                silence_logs=logging.ERROR))
-            client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
-            description = f"{n} worker processes"
-        yield Pool(client, description)
+    if where.scheduler is None:
+        with local_cluster(min(where.jobs, n_tasks), what=f"{what} -j {where.jobs}") as pool:
+            yield pool
+        return
+    distributed = _distributed(f"{what} --scheduler")
+    with _client_of(distributed, where.scheduler) as client:
+        check_versions(client)
+        yield Pool(client, f"the cluster of {client.scheduler.address}")
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int, *, what: str) -> Iterator[Pool]:
+    """A Dask LocalCluster of `n_workers` one-thread worker processes on 127.0.0.1 (its
+    scheduler's HTTP server on a free port) and its client; `what` is named in the install hint."""
+    distributed = _distributed(what)
+    import dask
+
+    with dask.config.set(LOCAL_WORKER_CONFIG), \
+            distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
+            distributed.Client(cluster, set_as_default=False) as client:
+        yield Pool(client, f"{n_workers} worker process{'es' if n_workers > 1 else ''}")

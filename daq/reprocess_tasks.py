@@ -10,7 +10,7 @@ from typing import Callable
 
 from tqdm import tqdm
 
-from cluster import Done, Failed, Task, Where, connect, run_tasks
+from cluster import Done, Failed, Pool, Task, Where, connect, run_tasks
 from daq.layout import concat_estimates
 from daq.spans import Restarts, cut_rows, part_path
 from rigcore.errors import UserError
@@ -70,40 +70,60 @@ def named(failure: Failed, src: Path) -> str:
     return f"{src}: {failure.message}"
 
 
-def execute(jobs: list[LogJob], where: Where, work: Callable, *, overwrite: bool, progress: bool) -> int:
-    """Run every job's tasks; print each output written (in the order of the inputs) and each
-    failure as it happens; raise a UserError with the worst exit status if any log failed."""
+def n_tasks(jobs: list[LogJob]) -> int:
+    return sum(len(job.spans or [None]) for job in jobs)
+
+
+def run_jobs(pool: Pool, jobs: list[LogJob], work: Callable, *, overwrite: bool,
+             progress: bool) -> list[dict[str, int] | Failed]:
+    """Every job's tasks on `pool`, its spans joined: per job, the estimates written per method
+    or its (first) failure; warnings, and failures among several logs, are said as they come."""
     owner = [i for i, job in enumerate(jobs) for _ in (job.spans or [None])]
-    with connect(where, n_tasks=len(owner), what=COMMAND) as pool:
-        tasks = _tasks(jobs, work, pool.inline, overwrite, progress)
+    tasks = _tasks(jobs, work, pool.inline, overwrite, progress)
 
-        def said(i: int, outcome: Done | Failed) -> None:
-            if isinstance(outcome, Done):
-                for warning in outcome.value[1]:
-                    note(COMMAND, f"warning: {warning}")
-            elif len(jobs) > 1:
-                note(COMMAND, f"error: {named(outcome, jobs[owner[i]].src)}")
+    def said(i: int, outcome: Done | Failed) -> None:
+        if isinstance(outcome, Done):
+            for warning in outcome.value[1]:
+                note(COMMAND, f"warning: {warning}")
+        elif len(jobs) > 1:
+            note(COMMAND, f"error: {named(outcome, jobs[owner[i]].src)}")
 
+    try:
         outcomes = run_tasks(pool, tasks, progress=progress and len(tasks) > 1, desc=COMMAND, unit="task",
                              on_result=said)
-    failed = []
+    except BaseException:  # interrupted: no log of spans gets joined
+        for job in jobs:
+            for part in job.parts:
+                part.unlink(missing_ok=True)
+        raise
+    results: list[dict[str, int] | Failed] = []
     for i, job in enumerate(jobs):
         mine = [o for o, who in zip(outcomes, owner) if who == i]
         bad = [o for o in mine if isinstance(o, Failed)]
         try:
             if not bad:
-                counts = concat_estimates(job.parts, job.dst.absolute(), overwrite=overwrite) if job.parts \
-                    else mine[0].value[0]
+                results.append(concat_estimates(job.parts, job.dst.absolute(), overwrite=overwrite) if job.parts
+                               else mine[0].value[0])
         except UserError as exc:  # joining the spans failed: the disk is full, say
             bad = [Failed(str(job.src), str(exc), exc.exit_status)]
         finally:
             for part in job.parts:
                 part.unlink(missing_ok=True)
         if bad:
-            failed.append((job.src, bad[0]))
-            continue
-        spans = f" (in {len(job.spans)} spans)" if job.spans else ""
-        print(f"{job.dst}: " + ", ".join(f"{m}: {n} estimates" for m, n in counts.items()) + spans)
+            results.append(bad[0])
+    return results
+
+
+def execute(jobs: list[LogJob], where: Where, work: Callable, *, overwrite: bool, progress: bool) -> int:
+    """Run every job where `where` says; print each output written (in the order of the inputs);
+    raise a UserError with the worst exit status if any log failed."""
+    with connect(where, n_tasks=n_tasks(jobs), what=COMMAND) as pool:
+        results = run_jobs(pool, jobs, work, overwrite=overwrite, progress=progress)
+    failed = [(job.src, r) for job, r in zip(jobs, results) if isinstance(r, Failed)]
+    for job, counts in zip(jobs, results):
+        if not isinstance(counts, Failed):
+            spans = f" (in {len(job.spans)} spans)" if job.spans else ""
+            print(f"{job.dst}: " + ", ".join(f"{m}: {n} estimates" for m, n in counts.items()) + spans)
     if not failed:
         return 0
     if len(jobs) == 1:

@@ -148,6 +148,11 @@ def _log_task(src: Path, dst: Path, options: dict, *, methods: list[str], params
     return counts, warnings
 
 
+def log_work(methods: list[str], params: dict, calibration: Path | None = None) -> Callable:
+    """The task function of a reprocessing run: `work(src, dst, options)` (picklable, for workers)."""
+    return functools.partial(_log_task, methods=methods, params=params, calibration=calibration)
+
+
 def _restart_rules(methods: list[str], params: dict, span_s: float | None) -> list | None:
     """The methods' restart rules for --span-s, or None: logs are processed whole."""
     if span_s is None:
@@ -182,6 +187,5 @@ def run(args: argparse.Namespace) -> int:
                     check_rig(cal, log.rig_info, f"{args.cal} (for {src})")
     rules = _restart_rules(methods, params, args.span_s)
     jobs = [LogJob(src, dst, spans_of(src.absolute(), rules, args.span_s)) for src, dst in zip(args.inputs, outputs)]
-    work = functools.partial(_log_task, methods=methods, params=params,
-                             calibration=args.cal.absolute() if args.cal is not None else None)
+    work = log_work(methods, params, args.cal.absolute() if args.cal is not None else None)
     return execute(jobs, where, work, overwrite=args.overwrite, progress=not args.quiet)
