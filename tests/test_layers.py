@@ -20,9 +20,10 @@ BELOW = {
     "drivers": {"rigcore", "wire"},
     "mock_hw": {"rigcore", "wire"},
     "estimator": {"rigcore"},
-    "bench": {"rigcore", "estimator", "mock_hw"},
-    "daq": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench"},
-    "tools": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench", "daq"},
+    "cluster": {"rigcore"},
+    "bench": {"rigcore", "estimator", "mock_hw", "cluster"},
+    "daq": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench", "cluster"},
+    "tools": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench", "daq", "cluster"},
 }
 """Project package -> the project packages it may import."""
 PACKAGES = sorted(p.parent.name for p in REPO.glob("*/__init__.py"))
