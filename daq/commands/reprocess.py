@@ -139,7 +139,7 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                 out.append(method, e)
                 counts[method] += len(e.t_s)
                 for notice in est.notices:
-                    print(f"rig reprocess: {src.name}: {method}: {notice}", file=sys.stderr)
+                    warn(f"{src.name}: {method}: {notice}")
     return counts
 
 
