@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-import estimator.bench.benchmark as benchmark
+import bench.benchmark as benchmark
 from daq.cli import main
-from estimator.bench.configs import config
-from estimator.bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
-from estimator.bench.pareto import pareto_front
-from estimator.bench.runner import run_config
-from estimator.bench.scenes import STEP_AT_S, STEP_M_S2, build_scene, simulate, step_run
+from bench.configs import config
+from bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
+from bench.pareto import pareto_front
+from bench.runner import run_config
+from bench.scenes import STEP_AT_S, STEP_M_S2, build_scene, simulate, step_run
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 REQUIRED = {"method", "params", "scene", "samples_per_s", "latency_s", "rms_error_m_s2", "crb_ratio",
@@ -98,10 +98,8 @@ def test_demod_on_white_noise_is_near_the_bound_and_quarter_turn_far_above_it(wh
 def small_plan(monkeypatch):
     """A two-configuration, short-scene benchmark (the full grid is for the command itself)."""
     cfgs = [config("demod", window_turns=1), config("strapdown", rate_hz=100.0)]
-    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs))
-    monkeypatch.setattr(benchmark, "step_run", lambda sampling: step_run(sampling, duration_s=STEP_AT_S + 1.0))
-    monkeypatch.setattr(benchmark, "QUICK_DURATION_S", {"white-noise-4k": 3.0, "quadcopter": 3.0,
-                                                        "paper-table1": 5.0})
+    scenes = (("white-noise-4k", 3.0), ("quadcopter", 3.0), ("paper-table1", 5.0))
+    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs, scenes, STEP_AT_S + 1.0))
 
 
 def test_rig_bench_writes_results_charts_and_summary(small_plan, tmp_path, capsys):

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from estimator.bench.conditions import conditions
-from estimator.bench.stability import SWEEP_METHODS, Point, boundary, run_sweeps
+from bench.conditions import conditions
+from bench.stability import SWEEP_METHODS, Point, boundary, run_sweeps
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +19,7 @@ def sweep():
 
 
 def test_every_condition_and_method_ran(sweep):
-    expected = sum(len(c.points) for c in conditions(quick=True)) * 4
+    expected = sum(len(c.points) for c in conditions(quick=True)) * len(SWEEP_METHODS)
     assert len(sweep) == expected
 
 

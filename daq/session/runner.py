@@ -4,6 +4,7 @@ periodically if asked, reconnect after a lost link if allowed, and on every way 
 discs and close the file (docs/acquisition.md)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -13,8 +14,9 @@ from typing import Protocol
 
 import numpy as np
 
+from daq.logfiles import check_output
 from drivers import Rig, open_rig
-from drivers.protocol import Fault, State
+from wire import Fault, State
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
 
@@ -60,6 +62,8 @@ class Outcome:
     gaps: int
     lost_rows: int
     path: Path
+    notices: tuple[str, ...] = ()
+    """The live estimators' one-line messages about the run (e.g. why there is no rate)."""
 
     def summary(self) -> str:
         return (f"{self.path}: {self.samples} samples, {self.recorded_s:.2f} s at speed, {self.gaps} gaps "
@@ -67,12 +71,13 @@ class Outcome:
 
 
 def check_writable(path: Path, option: str, overwrite: bool) -> None:
-    """Refuse an output path before the rig is touched: existing without --overwrite, a folder,
-    or in a folder that does not exist or cannot be written."""
-    if path.is_dir():
-        raise SessionError(f"{option} {path}: is a directory")
-    if path.exists() and not overwrite:
-        raise SessionError(f"{option} {path}: file exists (use --overwrite to replace it)")
+    """Refuse an output path before the rig is touched: existing without --overwrite, being
+    written by another writer, not a regular file, or in a folder that does not exist or cannot
+    be written."""
+    try:
+        check_output(path, overwrite)
+    except UserError as exc:
+        raise SessionError(f"{option} {exc}") from None
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise SessionError(f"{option} {path}: folder {folder} does not exist")
@@ -193,9 +198,10 @@ class Session:
             detail["can_frames_logged"] = self._can_log.frames
             if self._can_log.failure:
                 detail["can_log_failure"] = self._can_log.failure
+        rec.finish_estimators()  # their last estimates and notices before the stop event
         rec.event("stop", self.book.last_t_s, **detail)
         rec.close()
-        return outcome
+        return dataclasses.replace(outcome, notices=tuple(rec.notices))
 
     def _exit_code(self, status: str) -> int:
         if status == "completed":

@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from daq.layout import writing_path
+import daq.logfiles
 from rigcore.errors import UserError
 
 STOP_TIMEOUT_S = 10.0
@@ -74,8 +74,9 @@ class LivePage:
             return
         if not 0 <= args._view_port <= 65535:
             raise UserError(f"--view-port {args._view_port}: not a TCP port (0 to 65535)")
-        page = cls(writing_path(settings.output) if settings.overwrite else settings.output, args._view_host,
-                   args._view_port)
+        out = settings.output
+        page = cls(daq.logfiles.partial_path(out) if settings.overwrite and os.path.lexists(out) else out,
+                   args._view_host, args._view_port)
         print(page.url, flush=True)
         print(f"rig acquire: live page at {page.url}", file=sys.stderr, flush=True)
         try:
