@@ -51,7 +51,9 @@ def _check_session_log(log: LogReader, scene, given: dict) -> None:
     first, rows = log.column("batches/first_row"), log.column("batches/n_rows")
     np.testing.assert_array_equal(first, np.concatenate([[0], np.cumsum(rows)[:-1]]))
     assert rows.sum() == n and np.all(np.diff(log.column("batches/host_time")) >= 0)
-    ev = log.events()
+    notes = [e for e in log.events() if e["kind"] == "estimator"]  # the live estimator's notices
+    assert all(isinstance(e["message"], str) and e["message"] for e in notes)
+    ev = [e for e in log.events() if e["kind"] != "estimator"]
     k = [e["kind"] for e in ev]
     assert k[:2] == ["speed_command", "stream_start"] and k[-2:] == ["speed_command", "stop"]
     assert ev[0]["rates_rad_s"] == list(RATES) and ev[-2]["rates_rad_s"] == [0, 0, 0]

@@ -175,18 +175,22 @@ ERRORS = RigErrors(radius_m=TRUE_RADIUS_M, scale_error=SCALE_ERROR,
                    phase_error_rad=tuple(math.radians(v) for v in OFFSET_ERROR_DEG))
 
 
-@pytest.mark.parametrize("scene_name, duration_s, dwell_s, errors, methods", [
-    ("rate-steps", 15.0, 1.0, ERRORS, ("demod", "quarter-turn", "kalman")),
-    ("paper-table1", 20.0, 40.0, dataclasses.replace(ERRORS, radius_m=None), ("demod", "kalman")),
+@pytest.mark.parametrize("scene_name, duration_s, dwell_s, errors, methods, quantities", [
+    ("rate-steps", 15.0, 1.0, ERRORS, ("demod", "quarter-turn", "kalman"), {"accel", "omega"}),
+    # the body rate here is limited by the sensors' unknown drift (about 0.1 rad/s over 20 s at
+    # 2 r w = 1 m/s^2 per rad/s), which no rig calibration removes: only the accel is compared
+    ("paper-table1", 20.0, 40.0, dataclasses.replace(ERRORS, radius_m=None), ("demod", "kalman"), {"accel"}),
 ])
-def test_calibration_lowers_the_estimators_error_tenfold(scene_name, duration_s, dwell_s, errors, methods):
+def test_calibration_lowers_the_estimators_error_tenfold(scene_name, duration_s, dwell_s, errors, methods,
+                                                         quantities):
     """Against the same estimator on the ideal rig (same scene and noise, true values = nominal)."""
     base = load_scene(REPO / "scenes" / f"{scene_name}.toml").with_overrides(duration_s=duration_s)
     sc = with_rig_errors(base, errors)
     fit = calibrate_simulated(sc, dwell_s, seed=99)
     cal = fit.calibration(sc.rig.serial_number, "2000-01-01T00:00:00Z", sc.rig.radius_m)
     rows = [c for m in methods for c in compare(sc, cal, m)]
-    assert {c.quantity for c in rows} == ({"accel", "omega"} if scene_name == "rate-steps" else {"accel"})
+    assert quantities <= {c.quantity for c in rows}
+    rows = [c for c in rows if c.quantity in quantities]
     for c in rows:
         assert c.vs_ideal_raw > 10.0 * c.vs_ideal_calibrated, c
         assert abs(c.vs_truth_calibrated - c.vs_truth_ideal) < 0.05 * c.vs_truth_ideal, c  # down to the floor

@@ -109,12 +109,13 @@ def test_reprocess_several_inputs_in_parallel_equals_one_at_a_time(tmp_path):
     outdir, serial = tmp_path / "est", tmp_path / "serial"
     outdir.mkdir()
     serial.mkdir()
-    assert main(["reprocess", *runs, "-j", "2", "-o", str(outdir), "--quiet"]) == 0
+    fast = ["--method", "quarter-turn"]
+    assert main(["reprocess", *runs, *fast, "-j", "2", "-o", str(outdir), "--quiet"]) == 0
     outs = sorted(p.name for p in outdir.iterdir())
     assert outs == ["run1.est.h5", "run2.est.h5"]
     with h5py.File(outdir / "run1.est.h5") as a, h5py.File(outdir / "run2.est.h5") as b:
         assert not np.array_equal(a["estimates/quarter-turn/accel"][()], b["estimates/quarter-turn/accel"][()])
-    assert main(["reprocess", *runs, "-o", str(serial), "--quiet"]) == 0
+    assert main(["reprocess", *runs, *fast, "-o", str(serial), "--quiet"]) == 0
     for name in outs:
         assert dataset_digest(outdir / name) == dataset_digest(serial / name)
 

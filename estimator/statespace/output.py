@@ -109,7 +109,8 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
                       t - t_b[k] > params.block_s + gap_s)  # or no block after t within reach
     reason[in_gap | gap_before[k] | gap_before[k1]] |= bit(Invalid.GAP)  # lost samples nearby
     reason[(saturated[k] > 0).any(axis=1) | (saturated[k1] > 0).any(axis=1)] |= bit(Invalid.SATURATED)
-    axis_unknown = std[:, F:F + 3] > params.accel_std_limit_m_s2(noise_var)  # e.g. seen only by stopped discs
+    # e.g. seen only by stopped discs; a non-finite state or variance (numerically lost) is unknown too
+    axis_unknown = ~(std[:, F:F + 3] <= params.accel_std_limit_m_s2(noise_var)) | ~np.isfinite(xt[:, F:F + 3])
     reason[axis_unknown.any(axis=1)] |= bit(Invalid.NOT_CONVERGED)
     reason[bad_fit] |= bit(Invalid.INCONSISTENT)
     w = np.abs(rate_rad_s[k])
@@ -123,7 +124,7 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
     accel_bad = in_gap | bad_fit | axis_unknown.all(axis=1)
     accel[accel_bad] = np.nan
     omega = xt[:, OM:OM + 3].copy()
-    rate_unknown = std[:, OM:OM + 3] > params.max_rate_std_rad_s
+    rate_unknown = ~(std[:, OM:OM + 3] <= params.max_rate_std_rad_s) | ~np.isfinite(omega)
     reason[rate_unknown.any(axis=1) & ~accel_bad] |= bit(Invalid.UNCALIBRATED)
     omega[rate_unknown | accel_bad[:, None]] = np.nan
     dc = dc_levels(xt, rate_rad_s[k], radius)
