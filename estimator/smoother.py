@@ -21,7 +21,8 @@ from .estimates import Estimates
 from .params import param
 from .spec import ChartStyle, MethodSpec
 from .statespace.blockstats import Blocks, BlockStream
-from .statespace.engine import FilterState, Model, busiest_span, noise_variance, run_backward, run_forward, tune
+from .statespace.engine import (JERK_MIN, FilterState, Model, busiest_span, noise_variance, run_backward,
+                                 run_forward, tune)
 from .statespace.output import consistency_ratio, inconsistent, interpolate, local_level, make_estimates
 from .statespace.params import StateSpaceParams
 from .statespace.rest import rest_blocks
@@ -78,6 +79,16 @@ class SmootherEstimator(Estimator):
         jerk = p.jerk_density or tune(rig, p, var, blocks.sub(span), rest[span])
         model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
         f = run_forward(model, blocks, rest, FilterState.start(model))
+        x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)
+        # iterated: again, linearised about the smoothed states, with the second-order rate terms
+        # wherever the first pass knew the rate (before a reversal too, not only after it); the
+        # jerk tuned again with them (without them, the unmodelled terms pass for motion)
+        if p.jerk_density is None and len(blocks) > 1:
+            about = (x_s[span], p_s[span])
+            jerk = tune(rig, p, var, blocks.sub(span), rest[span], xatol=0.2, maxiter=10, about=about,
+                        bounds=(max(JERK_MIN, jerk / 100.0), jerk * 1.5))
+            model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
+        f = run_forward(model, blocks, rest, FilterState.start(model), about=(x_s, p_s))
         x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)
         grid = OutputGrid(p.rate_hz)
         t_out = grid.take(float(blocks.t_s[0]), float(blocks.t_s[-1]))

@@ -12,10 +12,10 @@ from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.riginfo import RigInfo
 
 from .blockstats import Blocks
-from .layout import NB, NX
+from .layout import NB, NX, OM
 from .params import StateSpaceParams
 from .rest import constant_fit, constant_fit_stats
-from .passes import backward_all, forward
+from .passes import QUADRATIC_RATE_VAR, backward_all, forward
 
 JERK_DEFAULT = 300.0
 """Jerk density (m/s^3/sqrt(Hz)) of a filter not tuned on its record: maximum likelihood on
@@ -91,25 +91,35 @@ class FilterState:
 @dataclass
 class Filtered:
     """The forward pass over K blocks: filtered states and covariances after each block, each
-    disc's normalised innovation (NaN where unused), the total log-likelihood."""
+    disc's normalised innovation (NaN where unused), the total log-likelihood and each block's."""
 
     x: np.ndarray
     p: np.ndarray
     nis: np.ndarray
     loglik: float
+    block_loglik: np.ndarray
 
 
-def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterState) -> Filtered:
-    """Filter the blocks in order, continuing from `state` (updated in place)."""
+def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterState,
+                about: tuple[np.ndarray, np.ndarray] | None = None) -> Filtered:
+    """Filter the blocks in order, continuing from `state` (updated in place); with `about`
+    (smoothed states and covariances of an earlier pass over the same blocks), linearised about
+    those states (an iterated smoother's second pass)."""
     k = len(blocks)
     out_x, out_p = np.empty((k, NX)), np.empty((k, NX, NX))
     nis, ll = np.empty((k, 3)), np.empty(k)
+    if about is None:
+        x_lin, pinned = out_x, np.zeros(k, np.bool_)
+    else:
+        x_lin = np.ascontiguousarray(about[0])
+        rate_var = np.diagonal(about[1], axis1=1, axis2=2)[:, OM:OM + 3]
+        pinned = np.ascontiguousarray(rate_var.max(axis=1) < QUADRATIC_RATE_VAR)
     total = forward(blocks.t_s, blocks.gram, blocks.proj, blocks.syy, blocks.count, blocks.rate_rad_s,
                     blocks.rate_dot_rad_s2, np.ascontiguousarray(rest, np.bool_), model.half_block_s, model.radius,
                     model.centre, model.var, model.tau_v, model.tau_d, model.q_v, model.q_d, model.inv_tau_om,
-                    REST_RATE_VAR, REST_ACCEL_VAR, state.x, state.p, state.carry, out_x, False, out_x, out_p,
-                    nis, ll)
-    return Filtered(out_x, out_p, nis, float(total))
+                    REST_RATE_VAR, REST_ACCEL_VAR, state.x, state.p, state.carry, x_lin, about is not None, pinned,
+                    out_x, out_p, nis, ll)
+    return Filtered(out_x, out_p, nis, float(total), ll)
 
 
 def run_backward(model: Model, t_s: np.ndarray, x_f: np.ndarray, p_f: np.ndarray,
@@ -171,24 +181,33 @@ def _sparse_noise_variance(blocks: Blocks, d: int) -> float:
 
 
 def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray,
-         xatol: float = 0.1, maxiter: int = 20) -> float:
+         xatol: float = 0.1, maxiter: int = 20, about: tuple[np.ndarray, np.ndarray] | None = None,
+         bounds: tuple[float, float] | None = None) -> float:
     """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
     scalar search over its logarithm (to within xatol, at most maxiter filter passes) on the
-    innovations' log-likelihood of the forward filter."""
+    innovations' log-likelihood of the forward filter (linearised about `about`, see
+    `run_forward`), between `bounds` (default JERK_MIN, JERK_MAX). Only blocks where every disc
+    holds its rate count: a spin-up or reversal fits the block's linear disc-rate model worst,
+    and the tuning would take that misfit for motion."""
     from scipy.optimize import minimize_scalar  # imported here: only the offline tuning needs it
 
     if len(blocks) < 10:
         return JERK_DEFAULT
 
+    w = np.abs(blocks.rate_rad_s)
+    steady = ~(np.abs(blocks.rate_dot_rad_s2) * 2.0 * np.pi > p.rate_tolerance * w * w).any(axis=1)
+
     def cost(z):
         model = Model.build(rig, p, var, math.exp(z), p.angular_jerk_density)
         try:
-            f = run_forward(model, blocks, rest, FilterState.start(model))
+            f = run_forward(model, blocks, rest, FilterState.start(model), about)
         except ZeroDivisionError:  # a tuning far off makes the filter singular: the worst cost
             return 1e300
-        return -f.loglik if math.isfinite(f.loglik) else 1e300
+        ll = float(np.sum(f.block_loglik[steady]))
+        return -ll if math.isfinite(ll) else 1e300
 
-    res = minimize_scalar(cost, bounds=(math.log(JERK_MIN), math.log(JERK_MAX)), method="bounded",
+    lo, hi = bounds or (JERK_MIN, JERK_MAX)
+    res = minimize_scalar(cost, bounds=(math.log(lo), math.log(hi)), method="bounded",
                           options={"xatol": xatol, "maxiter": maxiter})
     return math.exp(float(res.x))
 

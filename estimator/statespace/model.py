@@ -72,11 +72,12 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, j
     mean disc rate w and its slope wdot; jac (NB, NX) their Jacobian. The body's angular
     acceleration is dOmega/dt = alpha - Omega / tau_om (the process model's mean reversion).
 
-    Without `quadratic`, the Jacobian leaves out the terms of second order in the body rate (the
-    centripetal parts, the 2 theta terms, the lever arms' Omega x (Omega x c)): they still shape
-    beta, but tell the filter nothing about Omega. Linearised about a rate that nothing has pinned
-    down (no rest, no reversal yet), they would make up information that is not there: the filter
-    would talk itself into a wrong, confident rate."""
+    Without `quadratic`, the terms of second order in the body rate (the centripetal parts, the
+    2 theta terms, the lever arms' Omega x (Omega x c)) are left out of beta and the Jacobian.
+    Linearised about a rate that nothing has pinned down (no rest, no reversal yet), they would
+    make up information that is not there, and evaluated at such a rate they feed its error back
+    into the force and the biases: the filter would talk itself into a wrong, confident rate, or
+    diverge. Their size there (r Omega^2, |c| Omega^2) is left to the misfit test."""
     k = d
     p = (d + 1) % 3
     q = (d + 2) % 3
@@ -92,14 +93,15 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, j
     axc = (al[1] * c[2] - al[2] * c[1], al[2] * c[0] - al[0] * c[2], al[0] * c[1] - al[1] * c[0])
     # Jacobians with respect to Omega (taken at fixed angular acceleration) and the angular
     # acceleration, mapped onto the states at the end
+    q2 = 1.0 if quadratic else 0.0
     j_om = np.zeros((NB, 3))
     j_al = np.zeros((NB, 3))
     for a in range(NB):
         for b in range(NX):
             jac[a, b] = 0.0
     for row, ax in ((0, p), (1, q)):
-        beta[row] = x[ax] + axc[ax] + om[ax] * oc - oo * c[ax]
-        beta[row + 2] = h * (x[3 + ax] + al[ax] * oc + om[ax] * ac - 2.0 * oa * c[ax])
+        beta[row] = x[ax] + axc[ax] + q2 * (om[ax] * oc - oo * c[ax])
+        beta[row + 2] = h * (x[3 + ax] + q2 * (al[ax] * oc + om[ax] * ac - 2.0 * oa * c[ax]))
         jac[row, ax] = 1.0
         jac[row + 2, 3 + ax] = h
         for j in range(3):
@@ -114,13 +116,12 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, j
         j_al[row, (ax + 2) % 3] -= c[(ax + 1) % 3]
     ok, op, oq = om[k], om[p], om[q]
     ak, ap, aq = al[k], al[p], al[q]
-    q2 = 1.0 if quadratic else 0.0
-    beta[4] = x[12 + d] - 2.0 * r * w * ok - r * ok * ok - 0.5 * r * (op * op + oq * oq)
+    beta[4] = x[12 + d] - 2.0 * r * w * ok - q2 * (r * ok * ok + 0.5 * r * (op * op + oq * oq))
     jac[4, 12 + d] = 1.0
     j_om[4, k] = -2.0 * r * (w + q2 * ok)
     j_om[4, p] = -q2 * r * op
     j_om[4, q] = -q2 * r * oq
-    beta[5] = h * (x[15 + d] - 2.0 * r * (w * ak + wdot * ok) - 2.0 * r * ok * ak - r * (op * ap + oq * aq))
+    beta[5] = h * (x[15 + d] - 2.0 * r * (w * ak + wdot * ok) - q2 * (2.0 * r * ok * ak + r * (op * ap + oq * aq)))
     jac[5, 15 + d] = h
     j_om[5, k] = -2.0 * r * h * (wdot + q2 * ak)
     j_al[5, k] = -2.0 * r * h * (w + q2 * ok)
@@ -128,10 +129,10 @@ def measurement(x, d, radius, centre, w, wdot, h, inv_tau_om, quadratic, beta, j
     j_om[5, q] = -q2 * r * h * aq
     j_al[5, p] = -q2 * r * h * op
     j_al[5, q] = -q2 * r * h * oq
-    beta[6] = 0.5 * r * (op * op - oq * oq)
+    beta[6] = q2 * 0.5 * r * (op * op - oq * oq)
     j_om[6, p] = q2 * r * op
     j_om[6, q] = -q2 * r * oq
-    beta[7] = r * op * oq
+    beta[7] = q2 * r * op * oq
     j_om[7, p] = q2 * r * oq
     j_om[7, q] = q2 * r * op
     for a in range(NB):
