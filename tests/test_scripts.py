@@ -17,7 +17,9 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(p for p in (REPO / "scripts").iterdir() if p.is_file())
 MAX_HEREDOC_LINES = 30
 HEREDOC = re.compile(r"<<-?\s*(['\"]?)(\w+)\1")
-TOOLS = sorted(p.stem for p in (REPO / "tools").glob("*.py") if p.stem not in ("__init__", "machine", "args"))
+HELPERS = ("__init__", "machine", "args", "chromium")
+"""Modules of tools/ that no script runs."""
+TOOLS = sorted(p.stem for p in (REPO / "tools").glob("*.py") if p.stem not in HELPERS)
 TOOLS.append("paper_figures.__main__")
 
 

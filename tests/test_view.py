@@ -124,6 +124,20 @@ def canvas_shot(page) -> bytes:
     return page.screenshot(clip=canvas.bounding_box(), timeout=PAGE_TIMEOUT_MS)
 
 
+def recording_with_page(acq: AcquireProcess) -> tuple[str, psutil.Process]:
+    """Once `rig acquire --view` records: its page's URL (checked) and its page process."""
+    url = acq.proc.stdout.readline().strip()
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", url), url
+    acq.wait_for(lambda phase, n: phase == "recording")
+    return url, page_process(acq)
+
+
+def page_process(acq: AcquireProcess) -> psutil.Process:
+    """The session's page process: its only `rig view` child."""
+    (viewer,) = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
+    return viewer
+
+
 @pytest.fixture(scope="module")
 def sim_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("view")
@@ -166,9 +180,7 @@ def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouc
         acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "--method", "demod",
                               "-o", str(out), "--view", "--view-port", "0"])
         try:
-            url = acq.proc.stdout.readline().strip()
-            assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", url), url
-            acq.wait_for(lambda phase, n: phase == "recording")
+            url, _ = recording_with_page(acq)
             status = StatusLines(acq)
             with chromium_browser(tmp_path) as browser:
                 watcher, page = browser.new_page(), browser.new_page()
@@ -183,8 +195,7 @@ def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouc
                 full = image(page.screenshot(full_page=True, timeout=PAGE_TIMEOUT_MS))
             closed_at = status.samples
             status.wait_samples(closed_at + 2000)  # recording goes on after the browsers left
-            viewers = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
-            assert len(viewers) == 1 and viewers[0].is_running(), "the session's page process is gone"
+            assert page_process(acq).is_running(), "the session's page process is gone"
             with urllib.request.urlopen(url, timeout=60) as reply:  # and the page is still served
                 assert reply.status == 200
             acq.proc.send_signal(signal.SIGINT)
@@ -214,14 +225,33 @@ def test_the_sessions_page_ends_with_the_session_however_it_ends(tmp_path):
         acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(tmp_path / "r.h5"),
                               "--view", "--view-port", "0"])
         try:
-            assert acq.proc.stdout.readline().startswith("http://127.0.0.1:")
-            acq.wait_for(lambda phase, n: phase == "recording")
-            (viewer,) = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
+            _, viewer = recording_with_page(acq)
             acq.proc.kill()
             acq.proc.wait()
             viewer.wait(timeout=60)  # psutil.TimeoutExpired if it lived on
         finally:
             acq.kill()
+
+
+def test_a_page_that_dies_leaves_the_session_recording_and_is_reported(tmp_path):
+    """The page process killed mid-session: the recording goes on to its end, and the session
+    says the page ended and how."""
+    scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
+    out = tmp_path / "r.h5"
+    with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
+        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "4", "--method", "none",
+                              "-o", str(out), "--view", "--view-port", "0"])
+        try:
+            _, viewer = recording_with_page(acq)
+            viewer.kill()
+            viewer.wait(timeout=60)
+            rc, _, err = acq.finish(timeout_s=120)
+        finally:
+            acq.kill()
+    assert rc == 0, err
+    assert f"the live page ended during the session (killed by signal {int(signal.SIGKILL)}: no message)" in err
+    with LogReader(out) as log:
+        assert log.complete and log.n_samples >= 4000 and "gap" not in kinds(log)
 
 
 def test_view_mistakes_are_one_line_and_exit_2(sim_log, tmp_path, capsys):

@@ -49,12 +49,19 @@ class LivePage:
         self.url = self.proc.stdout.readline().strip()
         if not self.url:
             self.proc.wait()
-            self._err.seek(0)
-            lines = self._err.read().strip().splitlines()
+            last = self._last_error_line()
             self._err.close()
-            raise UserError(f"--view: the live page did not start ({lines[-1] if lines else 'no message'})")
+            raise UserError(f"--view: the live page did not start ({last})")
 
-    def stop(self) -> None:
+    def _last_error_line(self) -> str:
+        """The page's last stderr line after its own 'serving' line (a traceback's last line is its error)."""
+        self._err.seek(0)
+        lines = [line for line in self._err.read().strip().splitlines() if not line.startswith("rig view: serving ")]
+        return lines[-1] if lines else "no message"
+
+    def stop(self) -> str | None:
+        """End the page; if it had ended by itself during the session, a line saying how."""
+        ended = None
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -62,8 +69,13 @@ class LivePage:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        else:
+            rc = self.proc.returncode
+            how = f"killed by signal {-rc}" if rc < 0 else f"exit status {rc}"
+            ended = f"the live page ended during the session ({how}: {self._last_error_line()})"
         self.proc.stdout.close()
         self._err.close()
+        return ended
 
     @classmethod
     @contextmanager
@@ -82,4 +94,6 @@ class LivePage:
         try:
             yield page
         finally:
-            page.stop()
+            ended = page.stop()
+            if ended:
+                print(f"rig acquire: {ended}", file=sys.stderr, flush=True)
