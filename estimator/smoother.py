@@ -41,6 +41,9 @@ BASELINE_S = 1.0
 class SmootherParams(StateSpaceParams):
     tune_span_s: float = param(
         8.0, "the maximum-likelihood tuning runs on the busiest stretch of this length", gt=0)
+    iterate: bool = param(
+        True, "a second pass linearised about the first pass's smoothed states (the body rate's "
+              "second-order terms wherever the first pass knew the rate), the jerk tuned again there")
 
 
 class SmootherEstimator(Estimator):
@@ -83,13 +86,13 @@ class SmootherEstimator(Estimator):
         # iterated: again, linearised about the smoothed states, with the second-order rate terms
         # wherever the first pass knew the rate (before a reversal too, not only after it); the
         # jerk tuned again with them (without them, the unmodelled terms pass for motion)
-        if p.jerk_density is None and len(blocks) > 1:
-            about = (x_s[span], p_s[span])
-            jerk = tune(rig, p, var, blocks.sub(span), rest[span], xatol=0.2, maxiter=10, about=about,
-                        bounds=(max(JERK_MIN, jerk / 100.0), jerk * 1.5))
-            model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
-        f = run_forward(model, blocks, rest, FilterState.start(model), about=(x_s, p_s))
-        x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)
+        if p.iterate:
+            if p.jerk_density is None:
+                jerk = tune(rig, p, var, blocks.sub(span), rest[span], xatol=0.2, maxiter=10,
+                            about=(x_s[span], p_s[span]), bounds=(max(JERK_MIN, jerk / 100.0), jerk * 1.5))
+                model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
+            f = run_forward(model, blocks, rest, FilterState.start(model), about=(x_s, p_s))
+            x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)
         grid = OutputGrid(p.rate_hz)
         t_out = grid.take(float(blocks.t_s[0]), float(blocks.t_s[-1]))
         xt, std, k = interpolate(blocks.t_s, x_s, p_s, t_out, model.inv_tau_om)
