@@ -95,8 +95,8 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
                    rate_dot_rad_s2: np.ndarray, radius: np.ndarray,
                    bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float, noise_var: np.ndarray,
                    k1: np.ndarray | None = None) -> Estimates:
-    """Estimates with their flags: NaN acceleration on an axis whose standard deviation is above
-    the limit (NOT_CONVERGED), and on every axis in a gap (GAP: no samples within a block and
+    """Estimates with their flags: NaN acceleration on an axis that no turning disc with readings
+    sees, or whose standard deviation is above the limit (NOT_CONVERGED), and on every axis in a gap (GAP: no samples within a block and
     max_gap_s; lost samples nearby only set the bit) or where the model does not fit
     (INCONSISTENT); NaN rate where the rate is not known to within its limit (UNCALIBRATED).
     DISC_STOPPED (a disc slower than min_rate_rad_s) and NOT_AT_SPEED (a disc's rate changing by
@@ -109,11 +109,16 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
                       t - t_b[k] > params.block_s + gap_s)  # or no block after t within reach
     reason[in_gap | gap_before[k] | gap_before[k1]] |= bit(Invalid.GAP)  # lost samples nearby
     reason[(saturated[k] > 0).any(axis=1) | (saturated[k1] > 0).any(axis=1)] |= bit(Invalid.SATURATED)
-    # e.g. seen only by stopped discs; a non-finite state or variance (numerically lost) is unknown too
-    axis_unknown = ~(std[:, F:F + 3] <= params.accel_std_limit_m_s2(noise_var)) | ~np.isfinite(xt[:, F:F + 3])
+    w = np.abs(rate_rad_s[k])
+    # axis a is seen by the discs about the two other axes; a stopped disc (a still accelerometer
+    # whose bias nothing separates from the force) or one without readings there does not count
+    turning = (w >= params.min_rate_rad_s) & (count[k] > 0) & (count[k1] > 0)
+    unseen = ~(np.roll(turning, -1, axis=1) | np.roll(turning, -2, axis=1))
+    # ... and a posterior far wider than the noise, or a state numerically lost, is unknown too
+    axis_unknown = (unseen | ~(std[:, F:F + 3] <= params.accel_std_limit_m_s2(noise_var))
+                    | ~np.isfinite(xt[:, F:F + 3]))
     reason[axis_unknown.any(axis=1)] |= bit(Invalid.NOT_CONVERGED)
     reason[bad_fit] |= bit(Invalid.INCONSISTENT)
-    w = np.abs(rate_rad_s[k])
     stopped = (w < params.min_rate_rad_s).any(axis=1)
     reason[stopped] |= bit(Invalid.DISC_STOPPED)
     # changing by more than rate_tolerance over a turn (spin-up, reversal)

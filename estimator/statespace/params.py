@@ -34,8 +34,8 @@ class StateSpaceParams:
         0.02, "RMS vibration of the specific force that still counts as at rest", ge=0)
     max_accel_std_m_s2: float | None = param(
         None, "an acceleration whose posterior standard deviation exceeds this is not output, NOT_CONVERGED "
-              "(an axis no spinning disc observes; none: ten times the accelerometer's noise per sample, "
-              "0.1 m/s^2 for an ADXL355 at 4 kHz)", gt=0)
+              "(none: five times the accelerometer's noise per sample, "
+              "0.05 m/s^2 for an ADXL355 at 4 kHz; an axis that no turning disc sees is never output)", gt=0)
     max_rate_std_rad_s: float = param(
         0.02, "a body rate whose posterior standard deviation exceeds this is not output "
               "(UNCALIBRATED: no rest and no spin reversal has fixed the biases)", gt=0)
@@ -59,7 +59,7 @@ class StateSpaceParams:
     def accel_std_limit_m_s2(self, noise_var_m2_s4) -> float:
         if self.max_accel_std_m_s2 is not None:
             return self.max_accel_std_m_s2
-        return 10.0 * float(np.sqrt(np.mean(noise_var_m2_s4)))
+        return 5.0 * float(np.sqrt(np.mean(noise_var_m2_s4)))
 
     def gap_s(self, rig: RigInfo) -> float:
         if self.max_gap_s is not None:
