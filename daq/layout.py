@@ -100,8 +100,11 @@ class _Table:
             )
             _set_text(ds.attrs, "units", unit)
             _set_text(ds.attrs, "description", desc)
+        self._datasets = {name: group[name] for name in columns}
+        """The columns' datasets, looked up once (h5py's lookup costs more than a small write)."""
         self._pending: list[dict[str, np.ndarray]] = []
         self._pending_rows = 0
+        self._written_since_flush = False
 
     def append(self, rows: dict[str, np.ndarray]) -> None:
         n = len(next(iter(rows.values())))
@@ -127,19 +130,21 @@ class _Table:
         if not self._pending_rows:
             return
         start, stop = self.n_rows, self.n_rows + self._pending_rows
-        for name in self.columns:
+        for name, ds in self._datasets.items():
             data = np.concatenate([p[name] for p in self._pending])
-            ds = self.group[name]
             ds.resize(stop, axis=0)
             ds[start:stop] = data
         self.n_rows = stop
         self._pending.clear()
         self._pending_rows = 0
+        self._written_since_flush = True
 
     def flush(self) -> None:
         self.write_pending()
-        for name in self.columns:
-            self.group[name].flush()
+        if self._written_since_flush:  # a table without new rows has nothing to flush
+            for ds in self._datasets.values():
+                ds.flush()
+            self._written_since_flush = False
 
 
 class _ClosesOnExit:

@@ -75,12 +75,16 @@ class RigStats:
 
 
 _END = object()
+"""Queued after the last batch of a stream."""
+DISPATCH_S = 0.05
+"""Rows are handed to `batches()` once this much has gathered (or the link is quiet, or a
+reply or status follows them): about 20 batches a second, not one per SAMPLES frame, so that
+a session spends its time on rows, not on wake-ups (docs/protocol.md, "Backends and threads")."""
 STOP_QUIET_S = 0.25
 """After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
 queued rows) are taken until none has come for this long."""
 STOP_DRAIN_MAX_S = 2.0
 """...but for no longer than this."""
-"""Queued after the last batch of a stream."""
 
 
 class Rig(ABC):
@@ -365,19 +369,38 @@ class Rig(ABC):
                 return
 
     def _read_loop(self) -> None:
+        held: list[Message] = []
+        """SAMPLES received but not handed on yet (at most DISPATCH_S old, see below)."""
+        held_since = 0.0
         while not self._closing.is_set():
+            started = time.monotonic()
             try:
                 frames = self._receive()
             except LinkError as exc:
                 if not self._closing.is_set():
+                    self._dispatch_all(held)
                     self._link_error = exc
                     self._event("link_lost", str(exc))
                     self._replies.put(_END)
                     self._batches.put(_END)
                 return
             self._check_link_counters()
-            for msg in coalesce([f.msg for f in frames]):
-                self._dispatch(msg)
+            for f in frames:
+                if isinstance(f.msg, Samples):
+                    if not held:
+                        held_since = started
+                    held.append(f.msg)
+                else:  # replies and status keep their place after the rows before them
+                    self._dispatch_all(held)
+                    self._dispatch(f.msg)
+            if held and (not frames or time.monotonic() - held_since >= DISPATCH_S):
+                self._dispatch_all(held)
+
+    def _dispatch_all(self, msgs: list[Message]) -> None:
+        """Dispatch `msgs` (consecutive SAMPLES joined into one) and empty the list."""
+        for msg in coalesce(msgs):
+            self._dispatch(msg)
+        msgs.clear()
 
     def _dispatch(self, msg: Message) -> None:
         if isinstance(msg, Samples):

@@ -3,13 +3,20 @@ from __future__ import annotations
 
 import serial
 
-from drivers.base import Rig
+from drivers.base import DISPATCH_S, Rig
 from wire import COBS_CRC, ByteFraming, Frame, Message
 from rigcore.errors import LinkError
 
 READ_TIMEOUT_S = 0.05
 """Longest a read blocks (bounds the reader thread's shutdown where cancel_read is missing)."""
+GATHER_S = DISPATCH_S
+"""While streaming, the reader waits this long before each read that follows one that took
+less than PTY_READ_BYTES: the rows of GATHER_S in a wake-up or two instead of one per SAMPLES
+frame; a faster link is read without pauses."""
 READ_CHUNK = 1 << 16
+PTY_READ_BYTES = 4095
+"""What a pty hands out per read at most (its line discipline's buffer; the rest waits in the
+kernel, about 16 KiB more): a read that took this much may have left more behind."""
 
 
 def one_line(exc: BaseException) -> str:
@@ -23,13 +30,15 @@ class SerialRig(Rig):
     Ports are opened exclusively; the baud rate matters only for real UARTs. The reader thread
     reads whatever is waiting (`read(in_waiting or 1)`, gathering up to 64 KiB while more is
     waiting); for URL ports (sockets), whose `in_waiting` only says whether anything is there,
-    it waits for one byte and then takes what has arrived, up to 64 KiB."""
+    it waits for one byte and then takes what has arrived, up to 64 KiB. While streaming it
+    waits GATHER_S before a read unless the last one took PTY_READ_BYTES or more."""
 
     def __init__(self, url: str, *, baudrate: int = 2_000_000, framing: ByteFraming = COBS_CRC, **rig_kwargs) -> None:
         super().__init__(url, **rig_kwargs)
         self._framing = framing
         self._decoder = framing.decoder()
         self._chunked = "://" in url
+        self._last_read_full = False
         try:
             self._port = serial.serial_for_url(
                 url, baudrate=baudrate, timeout=READ_TIMEOUT_S, write_timeout=1.0, exclusive=True
@@ -52,6 +61,10 @@ class SerialRig(Rig):
 
     def _receive(self) -> list[Frame]:
         try:
+            if self._streaming and not self._last_read_full:
+                # rows come steadily: one wake-up per GATHER_S takes them all, instead of one
+                # per SAMPLES frame (a reply waits at most that long)
+                self._closing.wait(GATHER_S)
             if self._chunked:
                 # a URL port's read(n) waits for all n bytes: wait for one, then take what is there
                 data = self._port.read(1)
@@ -68,6 +81,7 @@ class SerialRig(Rig):
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             # pyserial raises TypeError/AttributeError when the port is closed under a read
             raise LinkError(f"{self.name}: link lost: {one_line(exc)}") from None
+        self._last_read_full = len(data) >= PTY_READ_BYTES  # more may be waiting: read on at once
         return self._decoder.feed(data) if data else []
 
     def _close_transport(self) -> None:

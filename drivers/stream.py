@@ -28,8 +28,9 @@ def coalesce(msgs: list) -> list:
     def close_run() -> None:
         if len(run) == 1:
             out.append(run[0])
-        elif run:
-            out.append(Samples(run[0].first_seq, np.concatenate([m.rows for m in run])))
+        elif run:  # joined as bytes: numpy's concatenate of structured arrays costs ~50 us a call
+            rows = np.concatenate([m.rows.view(np.uint8) for m in run]).view(ROW_DTYPE)
+            out.append(Samples(run[0].first_seq, rows))
         run.clear()
 
     for m in msgs:
