@@ -12,6 +12,7 @@ from drivers.base import RETRIES, Rig
 from wire import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
 from wire.can_map import RATE_MAX_RAD_S
 from drivers.serial_rig import one_line
+from drivers.slcan import SlcanBus
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
 
@@ -58,9 +59,11 @@ class CanRig(Rig):
         self._frame_listener = frame_listener
         self._listener_lock = threading.Lock()
         try:
-            self._bus = can.Bus(
-                interface=interface, channel=channel, bitrate=bitrate, can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs
-            )
+            if interface == "slcan":  # python-can's, reading all that waits (drivers/slcan.py)
+                self._bus = SlcanBus(channel, bitrate=bitrate, can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs)
+            else:
+                self._bus = can.Bus(interface=interface, channel=channel, bitrate=bitrate,
+                                    can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs)
         except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
             raise LinkError(f"{self.name}: cannot open: {one_line(exc)}") from None
         self._start()
