@@ -1,4 +1,6 @@
-"""`Rig` over any python-can interface (`virtual`, `slcan`, `socketcan`, ...), classic CAN."""
+"""`Rig` over any python-can interface (`virtual`, `slcan`, `socketcan`, ...), classic CAN or
+CAN FD: the rig's INFO says how it sends rows, the bus must be opened to match (`fd=True`, or a
+data bit rate: docs/protocol.md, "CAN FD")."""
 from __future__ import annotations
 
 import math
@@ -10,7 +12,7 @@ import can
 
 from drivers.base import RETRIES, Rig
 from wire import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
-from wire.can_map import RATE_MAX_RAD_S
+from wire.can_map import RATE_MAX_RAD_S, rows_are_fd
 from drivers.serial_rig import one_line
 from drivers.slcan import SlcanBus
 from rigcore.errors import LinkError, RigRefused
@@ -24,15 +26,17 @@ between a row's frames for longer than RECV_TIMEOUT_S: those rows must survive).
 MAX_DRAIN = 4096
 RIG_TO_HOST_FILTERS = [
     {"can_id": 0x020, "can_mask": 0x7FC, "extended": False},  # ACK, NAK, STATUS, INFO_SEG
-    {"can_id": 0x100, "can_mask": 0x7FC, "extended": False},  # ROW_TIME, DISC_X/Y/Z
+    {"can_id": 0x100, "can_mask": 0x7F8, "extended": False},  # ROW_TIME, DISC_X/Y/Z, ROWS_FD
 ]
+FD_PROTOCOLS = (can.CanProtocol.CAN_FD, can.CanProtocol.CAN_FD_NON_ISO)
 
 
 class CanRig(Rig):
     """The protocol's CAN mapping over `can.Bus(interface=..., channel=..., bitrate=...)`.
 
     Extra keyword arguments go to `can.Bus` (e.g. `sleep_after_open=0` for slcan, whose default
-    waits 2 s after opening). Only the rig-to-host ids are received (bus filters).
+    waits 2 s after opening; `fd=True` and the interface's data-phase settings for a rig that
+    sends CAN FD rows). Only the rig-to-host ids are received (bus filters).
     `frame_listener` (e.g. a python-can writer's `on_message_received`) is called with every
     frame sent (`is_rx=False`) and received, from the threads that move them, one at a time."""
 
@@ -66,10 +70,20 @@ class CanRig(Rig):
                                     can_filters=RIG_TO_HOST_FILTERS, **bus_kwargs)
         except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
             raise LinkError(f"{self.name}: cannot open: {one_line(exc)}") from None
+        self.fd = bus_kwargs.get("fd") is True or self._bus.protocol in FD_PROTOCOLS
+        """The bus takes CAN FD frames (opened with fd=True, or its interface says so)."""
         self._start()
 
     def _configure(self, info: RigInfo) -> None:
-        """About 10 ms of rows per batch, as on the serial link."""
+        """About 10 ms of rows per batch, as on the serial link; a rig that sends CAN FD rows
+        needs a bus opened for CAN FD (LinkError saying how, not a silent stream)."""
+        if rows_are_fd(info.extra) and not self.fd:
+            rate = info.extra.get("can_data_bitrate")
+            phase = f" (data phase {rate / 1e6:g} Mbit/s)" if isinstance(rate, (int, float)) else ""
+            raise LinkError(
+                f"{self.name}: the rig sends its rows as CAN FD frames{phase} but the bus is open for classic "
+                f"CAN: open it for CAN FD (fd=true in the link's query, e.g. can:socketcan:can0?fd=true; slcan: "
+                f"data_bitrate=5000000; docs/protocol.md, \"CAN FD on real adapters\")")
         self._decoder.batch_rows = max(1, min(1024, math.ceil(info.odr_hz / 100)))
 
     def set_speeds(self, rates_rad_s) -> None:

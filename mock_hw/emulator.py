@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -62,6 +62,9 @@ class Emulator:
         self._clock = clock
         self._on_new_url = on_new_url
         info = sim.rig_info()
+        wire_extra = make_wire().info_extra()  # e.g. a CAN FD link's row frames
+        if wire_extra:
+            info = replace(info, extra={**info.extra, **wire_extra})
         rig = scene.rig
         initial = tuple(float(r) for r in rig.disc_rates_rad_s)
         self.firmware = Firmware(info, sim.set_target_rates, initial,

@@ -26,7 +26,7 @@ def make_transport(kind: str | LinkKind, address: str | None = None) -> tuple[Tr
     else:
         raise ValueError(f"the {link.name} transport needs an address ({link.address})")
     wire = resolve(link.carrier.wire)
-    return transport, (lambda: wire(link.framing)) if link.framing is not None else wire
+    return transport, lambda: wire(link.framing)
 
 
 def make_emulator(scene, kind: str | LinkKind, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
@@ -74,7 +74,8 @@ class EmulatorThread:
 
 
 def virtual_rig(scene, channel: str, config: EmulatorConfig = EmulatorConfig(), *,
-                unbounded: bool = False) -> EmulatorThread:
-    """The emulator on python-can `virtual` channel `channel` (in this process); not started.
-    A host opens `can.Bus(interface="virtual", channel=channel)` on the same channel."""
-    return EmulatorThread(make_emulator(scene, "virtual", channel, config, unbounded=unbounded))
+                unbounded: bool = False, fd: bool = False) -> EmulatorThread:
+    """The emulator on python-can `virtual` channel `channel` (in this process), its rows as
+    classic frames or with `fd` as CAN FD frames; not started. A host opens
+    `can.Bus(interface="virtual", channel=channel)` on the same channel (`fd=True` for FD)."""
+    return EmulatorThread(make_emulator(scene, "virtual-fd" if fd else "virtual", channel, config, unbounded=unbounded))

@@ -1,13 +1,15 @@
 """Between the firmware's messages and a link's units, through the one codec (`wire/`):
-frames of the link's framing (COBS/CRC) on byte links, the CAN mapping on CAN links. Outgoing frames pass the fault
-injector here, after framing, so faults hit what really travels."""
+frames of the link's framing (COBS/CRC) on byte links, the link's CAN mapping (classic or FD
+row frames) on CAN links. Outgoing frames pass the fault injector here, after framing, so
+faults hit what really travels."""
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
 import can
 
-from wire import COBS_CRC, ByteFraming, CanDecoder, Frame, Message, Samples, encode_can
+from wire import CAN_CLASSIC, COBS_CRC, ByteFraming, CanDecoder, CanId, CanMapping, Frame, Message, Samples
+from wire.can_map import FD_ROWS_IN
 
 from .faults import FaultInjector
 
@@ -25,6 +27,10 @@ class Wire(ABC):
     def rejected(self) -> list[tuple[int, int, str]]:
         """(type, seq, counter) of well-framed host frames refused since the last call."""
         return []
+
+    def info_extra(self) -> dict:
+        """What the rig's INFO says about this wire (its `extra`): nothing by default."""
+        return {}
 
     @abstractmethod
     def encode(self, msg: Message, faults: FaultInjector) -> list:
@@ -59,12 +65,17 @@ class SerialWire(Wire):
 
 
 class CanWire(Wire):
-    """CAN links: the CAN mapping's frames. A frame with a flipped bit fails the bus CRC at every
-    receiver; the rig transmits single-shot, so it is lost (counted as corrupted, not dropped)."""
+    """CAN links: the frames of `mapping` (classic, or FD row frames with bit-rate switching).
+    A frame with a flipped bit fails the bus CRC at every receiver; the rig transmits
+    single-shot, so it is lost (counted as corrupted, not dropped)."""
 
-    def __init__(self) -> None:
+    def __init__(self, mapping: CanMapping = CAN_CLASSIC) -> None:
         super().__init__()
+        self.mapping = mapping
         self.decoder = CanDecoder()
+
+    def info_extra(self) -> dict:
+        return self.mapping.info_extra()
 
     def decode(self, unit: can.Message) -> list[Frame]:
         if unit.is_remote_frame or unit.is_extended_id:
@@ -75,8 +86,11 @@ class CanWire(Wire):
     def encode(self, msg: Message, faults: FaultInjector) -> list[can.Message]:
         stream = isinstance(msg, Samples)
         out = []
-        for can_id, data in encode_can(msg, self._next_seq()):
-            for copy in faults.apply(data, stream=stream, rows=1 if stream else 0):
+        for can_id, data in self.mapping.encode(msg, self._next_seq()):
+            fd = can_id == CanId.ROWS_FD
+            rows = (FD_ROWS_IN[len(data)] if fd else 1) if stream else 0
+            for copy in faults.apply(data, stream=stream, rows=rows):
                 if copy is data:  # apply returns a new object only when it flipped bits
-                    out.append(can.Message(arbitration_id=can_id, is_extended_id=False, data=data))
+                    out.append(can.Message(arbitration_id=can_id, is_extended_id=False, data=data, is_fd=fd,
+                                           bitrate_switch=fd))
         return out

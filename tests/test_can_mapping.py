@@ -1,6 +1,9 @@
-"""The CAN mapping: DBC messages through cantools, row packing and reassembly, loss detection."""
+"""The CAN mapping: DBC messages through cantools, row packing and reassembly, loss detection,
+for classic frames and CAN FD row frames; the bus-load arithmetic behind docs/protocol.md."""
 import math
 import random
+import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,7 +164,9 @@ def test_info_travels_in_segments_and_a_lost_segment_loses_it():
 def test_dbc_ids_and_lengths_match_the_mapping():
     db = load_dbc()
     assert {m.frame_id: m.name for m in db.messages} == {int(c): c.name for c in CanId}
-    assert all(m.length <= 8 and not m.is_extended_frame for m in db.messages)
+    assert not any(m.is_extended_frame for m in db.messages)
+    assert {m.name: m.length for m in db.messages if m.is_fd} == {"ROWS_FD": 64}  # the only CAN FD frame
+    assert all(m.length <= 8 for m in db.messages if not m.is_fd)
 
 
 @pytest.mark.parametrize(
@@ -234,3 +239,87 @@ def test_a_pause_inside_a_row_loses_nothing_until_the_row_is_stale():
     got += dec.flush()
     rows = sum(len(f.msg.rows) for f in got if isinstance(f.msg, Samples))
     assert rows == 2 and dec.duplicate_frames == 0
+
+
+# --- CAN FD row frames -----------------------------------------------------------------------
+FD_ROW = struct.Struct("<I3i3H3h")
+"""One row of a ROWS_FD frame, as docs/protocol.md lays it out (28 bytes from offset 2 + 28 k)."""
+
+
+def fd_frames(sent: Samples) -> list[tuple[int, bytes]]:
+    return encode_can(sent, 0, fd=True)
+
+
+@settings(max_examples=40, deadline=None)
+@given(first_seq=st.integers(0, 2**32 - 1), n=st.integers(1, 300), seed=st.integers(0, 2**16))
+def test_fd_rows_round_trip(first_seq, n, seed):
+    sent = make_rows(first_seq, n, seed)
+    dec, msgs = decode_all(fd_frames(sent))
+    rows = [m for m in msgs if isinstance(m, Samples)]
+    got = np.concatenate([m.rows for m in rows])
+    assert len(got) == n and dec.incomplete_rows == 0 and dec.duplicate_frames == 0
+    assert all(b.first_seq == a.first_seq + len(a) for a, b in zip(rows, rows[1:]))  # consecutive
+    assert rows[0].first_seq == first_seq & 0xFFFF  # the host numbers rows from the 16-bit seq
+    for field in ("t_us", "accel_counts", "encoder_counts"):
+        np.testing.assert_array_equal(got[field], sent.rows[field])
+    np.testing.assert_allclose(got["disc_rate_rad_s"], np.round(sent.disc_rate_rad_s / 0.01) * 0.01, atol=1e-5)
+
+
+def test_fd_frames_hold_two_rows_as_documented():
+    sent = make_rows(65535, 5, 7)
+    frames = fd_frames(sent)
+    assert [(cid, len(d)) for cid, d in frames] == [(CanId.ROWS_FD, 64)] * 2 + [(CanId.ROWS_FD, 32)]
+    for f, (_, data) in enumerate(frames):
+        assert struct.unpack_from("<H", data)[0] == (65535 + 2 * f) & 0xFFFF
+        for k in range(len(data) // 32):
+            i = 2 * f + k
+            t, ax, ay, az, ex, ey, ez, rx, ry, rz = FD_ROW.unpack_from(data, 2 + 28 * k)
+            assert (t, ax, ay, az, ex, ey, ez) == (sent.t_us[i], *sent.accel_counts[i], *sent.encoder_counts[i])
+            assert np.allclose(np.array([rx, ry, rz]) * 0.01, sent.disc_rate_rad_s[i], atol=0.005 + 1e-6)
+        assert data[2 + 28 * (len(data) // 32):] == bytes(len(data) - 2 - 28 * (len(data) // 32))  # zero padding
+
+
+def test_fd_frames_decode_with_cantools():
+    sent = make_rows(100, 3, 5)
+    db = load_dbc()
+    for f, (cid, data) in enumerate(fd_frames(sent)):
+        d = db.decode_message(cid, data, allow_truncated=True)
+        assert d["seq"] == 100 + 2 * f
+        for k in range(len(data) // 32):
+            i = 2 * f + k
+            assert d[f"row{k}_t_us"] == sent.t_us[i]
+            assert [d[f"row{k}_accel_{a}_counts"] for a in "xyz"] == list(sent.accel_counts[i])
+            assert [d[f"row{k}_encoder_{a}_counts"] for a in "xyz"] == list(sent.encoder_counts[i])
+            assert [d[f"row{k}_rate_{a}_rad_s"] for a in "xyz"] == pytest.approx(list(sent.disc_rate_rad_s[i]), abs=0.005 + 1e-6)
+
+
+def test_fd_lost_and_repeated_frames_are_gaps_and_duplicates():
+    sent = make_rows(0, 20, 2)
+    frames = fd_frames(sent)
+    dec, msgs = decode_all(frames[:3] + frames[4:6] + [frames[5]] + frames[6:])  # frame 3 lost, frame 5 twice
+    seq = np.concatenate([m.first_seq + np.arange(len(m)) for m in msgs if isinstance(m, Samples)])
+    np.testing.assert_array_equal(seq, [s for s in range(20) if s not in (6, 7)])
+    assert dec.duplicate_frames == 1
+
+
+def test_fd_sequence_far_behind_restarts_the_count_and_bad_lengths_are_counted():
+    first, second = fd_frames(make_rows(5000, 4, 1)), fd_frames(make_rows(0, 4, 2))
+    dec, msgs = decode_all(first + second + [(CanId.ROWS_FD, bytes(48)), (CanId.ROWS_FD, bytes(8))])
+    starts = [m.first_seq for m in msgs if isinstance(m, Samples)]
+    assert starts[0] == 5000 and starts[-2:] == [0, 2]  # the rig rebooted: numbering restarts
+    assert dec.bad_payloads == 2
+
+
+def test_fd_bus_load_fits_4000_rows_and_the_docs_show_the_tables():
+    from wire import CAN_FD
+    from wire.bus_load import FD_TABLES, LOAD_LIMIT, load, max_rows_s, table
+
+    assert CAN_FD.data_bitrate == 5_000_000
+    worst = load(4000, CAN_FD)
+    assert worst.frames_s == 2000 and worst.busy_s_per_s <= LOAD_LIMIT
+    assert round(100 * worst.busy_s_per_s, 1) == 34.2  # 2000 x (34 / 1e6 + 679 / 5e6) s + control
+    assert not load(4000, CAN_FD, data_bitrate=2_000_000).fits and max_rows_s(CAN_FD, 2_000_000) == 3737
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
+    for rate, rows in FD_TABLES:
+        for line in table(CAN_FD, rows, rate):
+            assert line in doc

@@ -17,7 +17,7 @@ from mock_hw.transports.base import Transport
 from mock_hw.wire import Wire
 from mock_support import REPO, reference_rows, scene_table, served, write_scene
 from rigcore.errors import ProtocolError
-from wire import DELIMITER, ByteFraming, Frame, Message, decode_frame, encode
+from wire import DELIMITER, ByteFraming, CanMapping, Frame, Message, decode_frame, encode
 from wire.links import BYTES, CAN, CARRIERS, LINK_KINDS, carrier_of, link_kind, resolve
 
 
@@ -25,7 +25,7 @@ from wire.links import BYTES, CAN, CARRIERS, LINK_KINDS, carrier_of, link_kind, 
 def test_every_kind_names_a_server_and_a_carrier_that_exist(kind):
     assert issubclass(resolve(kind.carrier.wire), Wire)
     assert callable(resolve(kind.carrier.driver)) and callable(resolve(kind.server))
-    assert (kind.framing is None) == (kind.carrier is CAN)
+    assert isinstance(kind.framing, CanMapping if kind.carrier is CAN else ByteFraming)
     assert carrier_of(kind.host_spec.format(url="/dev/pts/9")) is kind.carrier
     assert kind.option is not None or kind.address is not None  # in-process kinds are told where
     assert link_kind(kind.name) is kind

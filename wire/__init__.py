@@ -1,9 +1,10 @@
-"""The rig wire protocol (docs/protocol.md): serial framing, messages, scaling and the CAN mapping.
+"""The rig wire protocol (docs/protocol.md): serial framing, messages, scaling and the CAN mapping
+(classic and FD).
 
 Both ends (host drivers and the emulated firmware) use this package and nothing else to speak
 to each other. It sits below `drivers/` and `mock_hw/` and imports only `rigcore`.
 """
-from .can_map import CAN_BITRATE, CanDecoder, CanId, encode_can, load_dbc
+from .can_map import CAN_BITRATE, CAN_CLASSIC, CAN_FD, CanDecoder, CanId, CanMapping, encode_can, load_dbc
 from .framing import COBS_CRC, DELIMITER, ByteFraming, Frame, FrameDecoder, decode_frame, encode
 from .messages import (
     COMMANDS,
@@ -31,7 +32,7 @@ from .messages import (
 from .scaling import accel_to_counts, angle_to_counts, counts_to_accel, counts_to_angle, time_to_us
 
 __all__ = [
-    "CAN_BITRATE", "CanDecoder", "CanId", "encode_can", "load_dbc",
+    "CAN_BITRATE", "CAN_CLASSIC", "CAN_FD", "CanDecoder", "CanId", "CanMapping", "encode_can", "load_dbc",
     "COBS_CRC", "DELIMITER", "ByteFraming", "Frame", "FrameDecoder", "decode_frame", "encode",
     "COMMANDS", "N_DISCS", "PROTOCOL_VERSION", "ROW_DTYPE",
     "Ack", "ErrorCode", "Fault", "Heartbeat", "Hello", "Info", "Message", "MsgType", "Nak",

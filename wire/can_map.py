@@ -1,8 +1,10 @@
-"""The protocol on classic CAN (1 Mbit/s, 11-bit ids): commands and status through the DBC
-(`rig.dbc`, via cantools), sample rows as four 8-byte frames each (docs/protocol.md, "CAN").
+"""The protocol on CAN (1 Mbit/s arbitration, 11-bit ids): commands and status through the DBC
+(`rig.dbc`, via cantools); sample rows as four classic 8-byte frames each, or on CAN FD two rows
+per 64-byte frame at a 5 Mbit/s data phase (docs/protocol.md, "CAN" and "CAN FD").
 
-Transport-neutral: frames are `(arbitration_id, data)` pairs; both ends use `encode_can` and
-`CanDecoder`, which speak the same message dataclasses as the serial codec.
+Transport-neutral: frames are `(arbitration_id, data)` pairs; both ends use `encode_can` (or a
+`CanMapping`, the link's choice of row frames) and `CanDecoder`, which speak the same message
+dataclasses as the serial codec and take both kinds of row frames.
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import enum
 import functools
 import math
 import struct
+from dataclasses import dataclass
 from importlib import resources
 
 import cantools
@@ -20,6 +23,7 @@ from rigcore.errors import ProtocolError
 from .framing import Frame
 from .messages import (
     N_DISCS,
+    ROW_DTYPE,
     Ack,
     Heartbeat,
     Hello,
@@ -42,6 +46,14 @@ ENCODER_MAX_CPR = 1 << 16
 """Encoder counts travel as u16 on CAN: a rig on CAN has at most 65536 counts per revolution."""
 FAULT_MASK_CAN = 0xFFF
 INFO_SEG_DATA = 7
+FD_DATA_BITRATE = 5_000_000
+"""The data phase of the CAN FD row frames (bit-rate switching; arbitration stays at 1 Mbit/s)."""
+FD_FRAME_BYTES = 64
+FD_ROWS_PER_FRAME = 2
+FD_ROW_BYTES = {1: 32, 2: 64}
+"""Data length of a ROWS_FD frame by the rows it carries (CAN FD lengths: 32 holds one row)."""
+FD_ROWS_IN = {size: n for n, size in FD_ROW_BYTES.items()}
+"""Rows in a ROWS_FD frame by its data length."""
 
 
 class CanId(enum.IntEnum):
@@ -60,6 +72,7 @@ class CanId(enum.IntEnum):
     DISC_X = 0x101
     DISC_Y = 0x102
     DISC_Z = 0x103
+    ROWS_FD = 0x104
 
 
 ROW_FRAMES = (CanId.ROW_TIME, CanId.DISC_X, CanId.DISC_Y, CanId.DISC_Z)
@@ -67,6 +80,12 @@ ROW_FRAMES = (CanId.ROW_TIME, CanId.DISC_X, CanId.DISC_Y, CanId.DISC_Z)
 
 ROW_TIME_DTYPE = np.dtype([("seq", "<u2"), ("t_us", "<u4"), ("rate", "<i2")])
 DISC_DTYPE = np.dtype([("seq", "<u2"), ("accel_counts", "<i4"), ("encoder_counts", "<u2")])
+FD_ROW_DTYPE = np.dtype([("t_us", "<u4"), ("accel_counts", "<i4", (3,)), ("encoder_counts", "<u2", (3,)),
+                         ("rate", "<i2", (3,))])
+"""One row in a ROWS_FD frame (28 bytes): time, readings, encoders and all three disc rates."""
+FD_FRAME_DTYPE = np.dtype([("seq", "<u2"), ("rows", FD_ROW_DTYPE, (FD_ROWS_PER_FRAME,)),
+                           ("reserved", "V6")])
+"""A ROWS_FD frame: the first row's sequence (low 16 bits), two rows, six reserved zero bytes."""
 _ROW_TIME = struct.Struct("<HIh")
 _DISC = struct.Struct("<HiH")
 _INFO_LEN = struct.Struct("<H")
@@ -86,12 +105,13 @@ def _rate_raw(rates: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(r / RATE_LSB_RAD_S), -32768, 32767).astype(np.int16)
 
 
-def encode_can(msg: Message, seq: int) -> list[tuple[int, bytes]]:
-    """CAN frames `(arbitration_id, data)` carrying `msg`; commands carry `seq` (mod 2**16)."""
+def encode_can(msg: Message, seq: int, fd: bool = False) -> list[tuple[int, bytes]]:
+    """CAN frames `(arbitration_id, data)` carrying `msg`; commands carry `seq` (mod 2**16).
+    Sample rows go as ROWS_FD frames with `fd`, else as four classic frames per row."""
     db = load_dbc()
     seq &= 0xFFFF
     if isinstance(msg, Samples):
-        return _encode_rows(msg)
+        return _encode_rows_fd(msg) if fd else _encode_rows(msg)
     if isinstance(msg, Info):
         payload = msg.pack()
         blob = _INFO_LEN.pack(len(payload)) + payload
@@ -148,6 +168,60 @@ def _encode_rows(msg: Samples) -> list[tuple[int, bytes]]:
     return [(ids[i], blob[8 * i : 8 * i + 8]) for i in range(4 * n)]
 
 
+def _encode_rows_fd(msg: Samples) -> list[tuple[int, bytes]]:
+    """Two rows per 64-byte ROWS_FD frame, an odd last row alone in a 32-byte one; vectorised."""
+    n = len(msg)
+    if n == 0:
+        return []
+    if msg.encoder_counts.max() >= ENCODER_MAX_CPR:
+        raise ValueError(f"encoder counts >= {ENCODER_MAX_CPR} do not fit the CAN mapping")
+    n_frames = -(-n // FD_ROWS_PER_FRAME)
+    rows = np.zeros(n_frames * FD_ROWS_PER_FRAME, FD_ROW_DTYPE)
+    rows["t_us"][:n] = msg.t_us
+    rows["accel_counts"][:n] = msg.accel_counts
+    rows["encoder_counts"][:n] = msg.encoder_counts
+    rows["rate"][:n] = _rate_raw(msg.disc_rate_rad_s)
+    frames = np.zeros(n_frames, FD_FRAME_DTYPE)
+    frames["seq"] = (msg.first_seq + FD_ROWS_PER_FRAME * np.arange(n_frames, dtype=np.int64)) & 0xFFFF
+    frames["rows"] = rows.reshape(n_frames, FD_ROWS_PER_FRAME)
+    blob = frames.tobytes()
+    out = [(CanId.ROWS_FD, blob[FD_FRAME_BYTES * i : FD_FRAME_BYTES * (i + 1)]) for i in range(n_frames)]
+    if n % FD_ROWS_PER_FRAME:
+        out[-1] = (CanId.ROWS_FD, out[-1][1][: FD_ROW_BYTES[1]])
+    return out
+
+
+@dataclass(frozen=True)
+class CanMapping:
+    """How a CAN link carries sample rows (the rest is the same classic frames on both): a
+    rig's choice, which it states in its INFO (`extra`: `can_rows`, `can_data_bitrate`) and the
+    host checks against its bus."""
+
+    name: str
+    fd: bool
+    data_bitrate: int | None = None
+    """The data phase of the row frames (CAN FD with bit-rate switching); None on classic CAN."""
+
+    def encode(self, msg: Message, seq: int) -> list[tuple[int, bytes]]:
+        return encode_can(msg, seq, fd=self.fd)
+
+    def info_extra(self) -> dict:
+        """What a rig of this mapping adds to its INFO's `extra` (nothing on classic CAN: a rig
+        that says nothing sends classic row frames)."""
+        return {"can_rows": "fd", "can_data_bitrate": self.data_bitrate} if self.fd else {}
+
+
+CAN_CLASSIC = CanMapping("classic", fd=False)
+"""Four classic 8-byte frames per row: at most 1000 rows/s at 1 Mbit/s (docs/protocol.md, "Bus load")."""
+CAN_FD = CanMapping("fd", fd=True, data_bitrate=FD_DATA_BITRATE)
+"""Two rows per 64-byte CAN FD frame, data phase 5 Mbit/s: 4000 rows/s at 34 % bus load."""
+
+
+def rows_are_fd(info_extra: dict) -> bool:
+    """Does a rig whose INFO has this `extra` send its rows as CAN FD frames?"""
+    return info_extra.get("can_rows") == "fd"
+
+
 class CanDecoder:
     """Turns received CAN frames back into messages (`Frame(seq, msg)`); never raises on bad input.
 
@@ -192,6 +266,8 @@ class CanDecoder:
         try:
             if cid in ROW_FRAMES:
                 out = self._row_part(cid, bytes(data))
+            elif cid == CanId.ROWS_FD:
+                out = self._rows_fd(bytes(data))
             else:
                 out = self._message(cid, bytes(data))
         except (ProtocolError, ValueError, KeyError, struct.error, cantools.database.DecodeError):
@@ -293,6 +369,27 @@ class CanDecoder:
             _, row[2][k], row[3][k] = _DISC.unpack(data)
         self._emit_ready()
         return self._take_ready() if len(self._ready) >= self.batch_rows else []
+
+    def _rows_fd(self, data: bytes) -> list[Frame]:
+        """A ROWS_FD frame: its rows are complete, so they go out at once (the driver joins
+        consecutive ones); a frame repeating rows already given is a duplicate."""
+        n = FD_ROWS_IN.get(len(data))
+        if n is None:
+            raise ProtocolError(f"ROWS_FD has {len(data)} bytes, expected {' or '.join(map(str, FD_ROW_BYTES.values()))}")
+        seq16 = int.from_bytes(data[:2], "little")
+        ext = self._extend(seq16)
+        if self._next_emit is not None and ext < self._next_emit:
+            self.duplicate_frames += 1
+            return []
+        self._extend((seq16 + n - 1) & 0xFFFF)  # the frame's last row is the newest seen
+        fd_rows = np.frombuffer(data, FD_ROW_DTYPE, count=n, offset=2)
+        rows = np.empty(n, ROW_DTYPE)
+        rows["t_us"] = fd_rows["t_us"]
+        rows["accel_counts"] = fd_rows["accel_counts"]
+        rows["encoder_counts"] = fd_rows["encoder_counts"]
+        rows["disc_rate_rad_s"] = fd_rows["rate"] * RATE_LSB_RAD_S
+        self._next_emit = ext + n
+        return [Frame(0, Samples(ext & 0xFFFFFFFF, rows))]
 
     def _emit_ready(self, drop_incomplete: bool = False) -> None:
         """Move rows to the ready list in sequence order, dropping incomplete ones out of the window."""

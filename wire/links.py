@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 
+from .can_map import CAN_CLASSIC, CAN_FD, FD_DATA_BITRATE, CanMapping
 from .framing import COBS_CRC, ByteFraming
 
 
@@ -36,7 +37,7 @@ BYTES = Carrier("bytes", "", driver="drivers.serial_rig:SerialRig", wire="mock_h
 """Byte streams (a device or pty path, any pyserial URL such as socket://HOST:PORT), framed by a
 `ByteFraming`."""
 CAN = Carrier("can", "can:", driver="drivers.open:open_can", wire="mock_hw.wire:CanWire")
-"""Classic CAN through python-can (`can:INTERFACE:CHANNEL`), in the CAN mapping."""
+"""CAN through python-can (`can:INTERFACE:CHANNEL`), in a CAN mapping (classic or FD rows)."""
 CARRIERS = (CAN, BYTES)
 """In the order a spec is matched against their prefixes."""
 
@@ -57,8 +58,8 @@ class LinkKind:
     `mock_hw.transports` Transport."""
     host_spec: str = "{url}"
     """What a host opens (`open_rig`), from the transport's `url`."""
-    framing: ByteFraming | None = COBS_CRC
-    """The framing on a byte link; None on CAN (the CAN mapping)."""
+    framing: ByteFraming | CanMapping = COBS_CRC
+    """The framing on a byte link; on CAN, the CAN mapping (classic or FD row frames)."""
     option: str | None = None
     """`rig mock`'s option for it; None: served in-process only."""
     help: str = ""
@@ -76,11 +77,18 @@ LINK_KINDS = (
     LinkKind("tcp", BYTES, "mock_hw.transports.tcp:listen", option="--tcp", address="HOST:PORT",
              default_address="127.0.0.1:0",
              help="serial protocol on a TCP port (default 127.0.0.1:0, a free port); prints the socket:// URL"),
-    LinkKind("slcan-pty", CAN, "mock_hw.transports.slcan:SlcanPtyTransport", framing=None,
+    LinkKind("slcan-pty", CAN, "mock_hw.transports.slcan:SlcanPtyTransport", framing=CAN_CLASSIC,
              host_spec="can:slcan:{url}?sleep_after_open=0", option="--slcan-pty", pty=True,
              help="CAN mapping through an emulated slcan adapter on a pty; prints its path"),
-    LinkKind("virtual", CAN, "mock_hw.transports.virtual:VirtualTransport", framing=None,
+    LinkKind("slcan-fd-pty", CAN, "mock_hw.transports.slcan:SlcanPtyTransport", framing=CAN_FD,
+             host_spec=f"can:slcan:{{url}}?sleep_after_open=0&data_bitrate={FD_DATA_BITRATE}",
+             option="--slcan-fd-pty", pty=True,
+             help="CAN FD rows (two per 64-byte frame) through an emulated slcan FD adapter (CANable 2.0 "
+                  "dialect) on a pty; prints its path"),
+    LinkKind("virtual", CAN, "mock_hw.transports.virtual:VirtualTransport", framing=CAN_CLASSIC,
              host_spec="can:virtual:{url}", address="CHANNEL"),
+    LinkKind("virtual-fd", CAN, "mock_hw.transports.virtual:VirtualTransport", framing=CAN_FD,
+             host_spec="can:virtual:{url}?fd=true", address="CHANNEL"),
 )
 DEFAULT_LINK = "pty"
 """What `rig mock` serves without a link option."""

@@ -1,6 +1,8 @@
 """An slcan (LAWICEL ASCII) CAN adapter on a pseudo-terminal, so that python-can's own `slcan`
 interface is the client. The adapter answers its ASCII commands itself; CAN frames pass between
-the host and the rig's CAN controller while the channel is open."""
+the host and the rig's CAN controller while the channel is open. CAN FD frames (the CANable 2.0
+firmware's dialect: `Y2`/`Y5` data bit rate, `b`/`d` frame lines) pass only once a data bit
+rate is set: without one the adapter is a classic node, deaf to FD frames."""
 from __future__ import annotations
 
 from typing import Callable
@@ -19,6 +21,11 @@ BITRATE_CODES = {"0": 10_000, "1": 20_000, "2": 50_000, "3": 100_000, "4": 125_0
                  "5": 250_000, "6": 500_000, "7": 750_000, "8": 1_000_000, "9": 83_300}
 """`S<n>` bitrate commands (python-can's table)."""
 
+DATA_BITRATE_CODES = {"2": 2_000_000, "5": 5_000_000}
+"""`Y<n>` data bit rate commands of the CANable 2.0 slcan firmware (python-can's table)."""
+FD_DLC = {0: 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 5, 6: 6, 7: 7, 8: 8, 12: 9, 16: 10, 20: 11, 24: 12, 32: 13, 48: 14, 64: 15}
+"""CAN FD data length -> DLC code."""
+
 OK = b"\r"
 ERROR = b"\a"
 VERSION_REPLY = b"V1013\r"
@@ -26,7 +33,12 @@ SERIAL_REPLY = b"NRIG1\r"
 
 
 def frame_to_ascii(msg: can.Message) -> bytes:
-    """One classic CAN frame as the adapter reports it to the host (t/T/r/R lines)."""
+    """One CAN frame as the adapter reports it to the host (t/T/r/R lines; b/B, or d/D without
+    bit-rate switching, for CAN FD)."""
+    if msg.is_fd:
+        kind = ("B" if msg.bitrate_switch else "D") if msg.is_extended_id else ("b" if msg.bitrate_switch else "d")
+        head = f"{kind}{msg.arbitration_id:08X}" if msg.is_extended_id else f"{kind}{msg.arbitration_id:03X}"
+        return f"{head}{FD_DLC[len(msg.data)]:X}{bytes(msg.data).hex().upper()}\r".encode()
     if msg.is_remote_frame:
         head = f"R{msg.arbitration_id:08X}" if msg.is_extended_id else f"r{msg.arbitration_id:03X}"
         return f"{head}{msg.dlc:d}\r".encode()
@@ -70,6 +82,8 @@ class SlcanLink(Link):
         self.channel_open = False
         self.listen_only = False
         self.bitrate: int | None = None
+        self.data_bitrate: int | None = None
+        """Set by `Y<n>`: the adapter then takes part in CAN FD traffic."""
         self._frames = CanOutbox()
 
     def wait(self, timeout_s: float) -> None:
@@ -137,14 +151,21 @@ class SlcanLink(Link):
             replies.append(SERIAL_REPLY)
         elif cmd == "F":
             replies.append(b"F00\r")
-        elif cmd in "sZMmXWY":  # bit timing registers, timestamps, acceptance filters: accepted
+        elif cmd == "Y":
+            rate = DATA_BITRATE_CODES.get(line[1:])
+            if rate is None or self.channel_open:
+                replies.append(ERROR)
+            else:
+                self.data_bitrate = rate
+                replies.append(OK)
+        elif cmd in "sZMmXW":  # bit timing registers, timestamps, acceptance filters: accepted
             replies.append(OK)
         else:
             replies.append(ERROR)
 
     def send(self, units: list) -> None:
         if self.channel_open:  # a closed adapter is off the bus: the rig's frames go nowhere
-            self._frames.extend(units)
+            self._frames.extend(units if self.data_bitrate else [u for u in units if not u.is_fd])
             self._pump()
 
     def has_room(self) -> bool:
