@@ -190,8 +190,10 @@ class CanPeer(_PeerThread):
             self.bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False))
 
     def write_frame(self, cid: int, data: bytes) -> None:
+        """One raw frame (CAN FD with bit-rate switching when longer than 8 bytes)."""
+        fd = len(data) > 8
         with self._send_lock:
-            self.bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False))
+            self.bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=False, is_fd=fd, bitrate_switch=fd))
 
     def _run(self) -> None:
         while not self._stop.is_set():

@@ -1,4 +1,6 @@
-"""The CAN driver against a scripted rig on a python-can `virtual` bus in the same process."""
+"""The CAN driver against a scripted rig on a python-can `virtual` bus in the same process, with
+classic row frames and CAN FD ones."""
+import dataclasses
 import math
 import uuid
 
@@ -86,6 +88,44 @@ def test_lost_frame_is_a_gap_of_one_row():
     s = rig.stats
     assert (s.gaps, s.lost_rows, s.link["incomplete_rows"]) == (1, 1, 1)
     assert {e.kind for e in rig.events} >= {"gap", "decoder_error"}
+
+
+RIG_FD = dataclasses.replace(RIG, extra={"can_rows": "fd", "can_data_bitrate": 5_000_000})
+
+
+def test_fd_rows_over_virtual_can_fd():
+    """Rows in ROWS_FD frames: every row whole, with all three disc rates from the first one."""
+    ch = channel()
+    script = [(Hello(), [info_reply(RIG_FD)]), (StartStream(), [ack()]), *CLOSE]
+    sent = rows(65531, 11, 2**32 - 5000)
+    with CanPeer(script, ch) as peer:
+        with can_rig(ch, fd=True) as rig:
+            assert rig.identify() == RIG_FD and rig.fd
+            rig.start_stream()
+            for cid, data in encode_can(sent, 0, fd=True):
+                peer.write_frame(cid, data)
+            got = []
+            for b in rig.batches(idle_timeout_s=5.0):
+                got.append(b)
+                if sum(map(len, got)) >= 11:
+                    break
+        peer.check()
+    np.testing.assert_array_equal(np.concatenate([b.seq for b in got]), 65531 + np.arange(11))
+    np.testing.assert_allclose(np.concatenate([b.t_s for b in got]), (2**32 - 5000 + 1000 * np.arange(11)) / 1e6,
+                               rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.concatenate([b.accel_m_s2 for b in got]), np.tile([1.0, -9.5, 0.25], (11, 1)))
+    np.testing.assert_allclose(np.concatenate([b.disc_rate_rad_s for b in got]), 100.0, atol=1e-4)
+    assert rig.stats.gaps == 0 and rig.stats.link["frames_ok"] >= 6
+
+
+def test_fd_rig_on_a_classic_bus_is_refused_saying_how_to_open_it():
+    ch = channel()
+    with CanPeer([(Hello(), [info_reply(RIG_FD)]), *CLOSE], ch) as peer:
+        with can_rig(ch) as rig:
+            assert not rig.fd
+            with pytest.raises(LinkError, match=r"rows as CAN FD frames \(data phase 5 Mbit/s\).*fd=true"):
+                rig.identify()
+        peer.check()
 
 
 def test_nak_and_status_over_can():

@@ -128,12 +128,12 @@ class SlcanLink(Link):
             else:
                 frames.append(msg)
                 replies.append(b"Z\r" if msg.is_extended_id else b"z\r")
-        elif cmd == "S":
-            rate = BITRATE_CODES.get(line[1:])
+        elif cmd in "SY":  # bit rate, data bit rate (CAN FD): only while closed
+            rate = (BITRATE_CODES if cmd == "S" else DATA_BITRATE_CODES).get(line[1:])
             if rate is None or self.channel_open:
                 replies.append(ERROR)
             else:
-                self.bitrate = rate
+                setattr(self, "bitrate" if cmd == "S" else "data_bitrate", rate)
                 replies.append(OK)
         elif cmd in "OL":
             if self.channel_open:
@@ -151,13 +151,6 @@ class SlcanLink(Link):
             replies.append(SERIAL_REPLY)
         elif cmd == "F":
             replies.append(b"F00\r")
-        elif cmd == "Y":
-            rate = DATA_BITRATE_CODES.get(line[1:])
-            if rate is None or self.channel_open:
-                replies.append(ERROR)
-            else:
-                self.data_bitrate = rate
-                replies.append(OK)
         elif cmd in "sZMmXW":  # bit timing registers, timestamps, acceptance filters: accepted
             replies.append(OK)
         else:
