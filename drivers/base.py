@@ -74,6 +74,8 @@ class RigStats:
     """The backend decoder's counters (e.g. frames_ok, crc_errors, cobs_errors, unknown_types)."""
 
 
+GOOD_COUNTERS = ("frames_ok", "bytes_in", "corrected_bytes")
+"""Decoder counters of things that went right (the rest count frames dropped)."""
 _END = object()
 """Queued after the last batch of a stream."""
 DISPATCH_S = 0.05
@@ -449,7 +451,7 @@ class Rig(ABC):
     def _check_link_counters(self) -> None:
         counters = self._link_counters()
         grown = {k: v - self._last_link_counters.get(k, 0) for k, v in counters.items()
-                 if k not in ("frames_ok", "bytes_in") and v > self._last_link_counters.get(k, 0)}
+                 if k not in GOOD_COUNTERS and v > self._last_link_counters.get(k, 0)}
         self._last_link_counters = counters
         if grown:
             self._event("decoder_error", ", ".join(f"{k} +{v}" for k, v in sorted(grown.items())))

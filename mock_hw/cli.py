@@ -5,6 +5,7 @@ or SIGTERM (docs/mock.md)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -14,7 +15,7 @@ import threading
 from pathlib import Path
 
 from rigcore.errors import UserError
-from wire.links import DEFAULT_LINK, LINK_KINDS, LinkKind, link_kind
+from wire.links import BYTE_FRAMINGS, BYTES, DEFAULT_LINK, LINK_KINDS, LinkKind, byte_framing, link_kind
 
 from .emulator import EmulatorConfig
 from .faults import FaultConfig
@@ -65,6 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         else:
             link.add_argument(kind.option, dest=_dest(kind), metavar=kind.address, help=kind.help,
                               **({"nargs": "?", "const": kind.default_address} if kind.default_address else {}))
+    p.add_argument("--framing", choices=[f.name for f in BYTE_FRAMINGS],
+                   help="byte framing on --pty or --tcp (default cobs-crc; rs-fec: Reed-Solomon protected "
+                        "frames for a line with bit errors, docs/protocol.md)")
     p.add_argument("--link", type=Path, metavar="PATH",
                    help=f"with {' or '.join(PTY_OPTIONS)}: a symlink PATH to the pty, kept pointing at the "
                         "current one and removed on exit; PATH is printed instead of the pty")
@@ -156,6 +160,11 @@ def run(args: argparse.Namespace) -> int:
     config = EmulatorConfig(realtime=not args.fast, batch_s=args.batch_ms / 1000.0,
                             faults=_faults(scene_faults, args))
     kind, address = _link(args)
+    if args.framing is not None:
+        if kind.carrier is not BYTES:
+            raise UserError(f"--framing applies to byte links ({', '.join(k.option for k in SERVED if k.carrier is BYTES)}), "
+                            f"not {kind.option}")
+        kind = dataclasses.replace(kind, framing=byte_framing(args.framing))
     if args.fault_log is not None and not args.fault_log.parent.is_dir():
         raise UserError(f"--fault-log: folder {args.fault_log.parent} does not exist")
     if args.link is not None and not kind.pty:
@@ -163,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     link = PtyLink(args.link) if args.link is not None else None
     unbounded = args.duration is None and scene.motion.kind != "replay"  # a replay ends with its file
     announce = _announce if link is None else link.announce
-    emulator = make_emulator(scene, kind.name, address, config, unbounded=unbounded, on_new_url=announce)
+    emulator = make_emulator(scene, kind, address, config, unbounded=unbounded, on_new_url=announce)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -98,16 +98,20 @@ def serial_session(scene: Path, tmp_path: Path, mock_args: list[str], acquire_ar
     return Session(acq.returncode, acq.stdout, acq.stderr, summary, out, wall)
 
 
-def can_session(scene: Path, tmp_path: Path, faults: FaultConfig, acquire_args: list[str], channel: str) -> Session:
-    """The emulator on python-can virtual channel `channel` and the session in this process."""
+def can_session(scene: Path, tmp_path: Path, faults: FaultConfig, acquire_args: list[str], channel: str,
+                fd: bool = False) -> Session:
+    """The emulator on python-can virtual channel `channel` (rows in CAN FD frames with `fd`) and
+    the session in this process."""
     out = tmp_path / "run.h5"
-    emu = virtual_rig(load_scene(scene), channel, EmulatorConfig(realtime=False, faults=faults), unbounded=True)
+    emu = virtual_rig(load_scene(scene), channel, EmulatorConfig(realtime=False, faults=faults), unbounded=True,
+                      fd=fd)
     stdout, stderr = io.StringIO(), io.StringIO()
     emu.start()
     t0 = time.monotonic()
     try:
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-            rc = main(["acquire", "--can", f"virtual:{channel}", "--speed", str(RATE_RAD_S), "-o", str(out),
+            rc = main(["acquire", "--can", f"virtual:{channel}{'?fd=true' if fd else ''}", "--speed", str(RATE_RAD_S),
+                       "-o", str(out),
                        "--quiet", *acquire_args])
         wall = time.monotonic() - t0
     finally:

@@ -29,7 +29,8 @@ def _file(tmp_path, table: dict):
 FULL = {"port": "socket://localhost:5000", "speeds": [100.0, -90.0, 95.5], "duration": 12.5,
         "output": "run.h5", "method": ["quarter-turn", "kalman"], "param": {"window_turns": 4},
         "overwrite": True, "reversal_period": 3.0, "tolerance": 0.05, "spin_up_timeout": 9.0,
-        "reconnect_s": 20.0, "progress": True, "quiet": False, "plot": False, "cal": "cal.toml"}
+        "reconnect_s": 20.0, "progress": True, "quiet": False, "plot": False, "cal": "cal.toml",
+        "framing": "rs-fec"}
 
 
 def test_every_option_can_come_from_a_session_file(tmp_path):
@@ -39,7 +40,7 @@ def test_every_option_can_come_from_a_session_file(tmp_path):
     assert s.duration_s == 12.5 and str(s.output) == "run.h5" and s.methods == ("quarter-turn", "kalman")
     assert s.estimator_params == {"window_turns": "4"} and s.overwrite and s.reversal_period_s == 3.0
     assert s.tolerance == 0.05 and s.spin_up_timeout_s == 9.0 and s.reconnect_s == 20.0 and s.progress
-    assert str(s.calibration) == "cal.toml"
+    assert str(s.calibration) == "cal.toml" and s.framing == "rs-fec"
     assert s.session == {**FULL, "param": {"window_turns": "4"}}
     can = load_settings(_parse(["--config", str(_file(tmp_path, {
         "can": "slcan:/dev/ttyACM0", "bitrate": 500000, "speed": -50, "duration": 1, "output": "x.h5",

@@ -1,7 +1,8 @@
 """Frame faults through a whole session: the emulator corrupts, drops and repeats the frames it
-sends (serial over a pty: `rig mock` and `rig acquire` subprocesses; CAN on a python-can virtual
-channel, in process), `rig acquire` records, and the log is checked against the Simulator's
-rows for the same scene and seed and against the emulator's own count of what it broke.
+sends (serial over a pty: `rig mock` and `rig acquire` subprocesses, COBS/CRC frames or rs-fec
+ones; CAN on a python-can virtual channel, classic or CAN FD row frames, in process), `rig
+acquire` records, and the log is checked against the Simulator's rows for the same scene and
+seed and against the emulator's own count of what it broke.
 
 - bit errors (1e-5 and 1e-3 per byte): no damaged row is stored (every stored row is the
   Simulator's), every row of a corrupted frame is missing, the decoder counted the rejects,
@@ -123,6 +124,84 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside,
                "not_recorded_after_last": s.summary["rows_sent"] - 1 - int(seq[-1]),
                "note": "rows in flight after the STOP_STREAM acknowledgement are taken too"}))
+
+
+def test_serial_bit_errors_with_rs_fec_keep_nine_rows_in_ten(serial_scene, tmp_path):
+    """The noisy line of the COBS/CRC case above (1e-3 per byte, here in 5 ms frames of 20 rows,
+    of which about half are hit) with the rs-fec framing on both ends: one byte per 62 mended."""
+    s = serial_session(serial_scene, tmp_path, ["--framing", "rs-fec", "--bit-error-rate", "1e-3", "--fault-seed", "5",
+                                                "--batch-ms", "5"], ["--framing", "rs-fec", "--duration", "3"])
+    completed(s)
+    inj = s.summary["injected"]
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene)  # nothing damaged was stored
+        seq = stored(log)
+        lead, inside = account(seq, log)
+        counts = decoder_counts(log)
+    sent = s.summary["rows_sent"]
+    assert inj["by_class"]["stream"]["frames_corrupted"] > 0.3 * sent / 20  # the line is as noisy as above
+    assert n >= 0.9 * sent
+    assert set(counts) <= {"crc_errors", "bad_headers", "skipped_bytes", "short_frames"}
+    report(Outcome(
+        fault="bit errors 0.001/byte, rs-fec framing", link="serial (pty)", order=11,
+        injected=f"{inj['frames_corrupted']} frames corrupted ({inj['bits_flipped']} bits flipped)",
+        detected=f"{counts.get('crc_errors', 0)} frames beyond repair dropped; 0 damaged rows stored",
+        samples_sent=sent, samples_stored=n, samples_lost=sent - n,
+        recovery="next frame (Reed-Solomon mends one byte per 62)",
+        extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside}))
+
+
+def _fd_account(s, log) -> tuple[int, int, int]:
+    """(rows lost before the first stored row, inside the stored span, after the last): a CAN FD
+    frame holds whole rows, so a lost frame loses exactly its own."""
+    seq = stored(log)
+    lead, inside = account(seq, log)
+    return lead, inside, s.summary["rows_sent"] - 1 - int(seq[-1])
+
+
+@pytest.mark.parametrize("ber", [1e-5, 1e-3])
+def test_can_fd_bit_errors_lose_exactly_the_rows_of_the_frames_hit(serial_scene, tmp_path, ber):
+    """CAN FD at the rig's 4000 rows/s: a frame with a flipped bit fails the bus CRC and its two
+    rows are lost; every other row is stored as sent."""
+    s = can_session(serial_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=1), ["--duration", "3"],
+                    f"fault-fd-ber-{ber:g}", fd=True)
+    completed(s)
+    inj = s.summary["injected"]
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene, can=True)
+        lead, inside, trail = _fd_account(s, log)
+    hit = inj["sample_rows_corrupted"]
+    assert hit > 0 and inside <= hit <= lead + inside + trail
+    assert s.summary["rows_sent"] - n == lead + inside + trail
+    report(Outcome(
+        fault=f"bit errors {ber:g}/byte", link="CAN FD (virtual)", order=14 + int(ber > 1e-4),
+        injected=f"{inj['frames_corrupted']} CAN FD frames corrupted, lost on the bus ({hit} rows)",
+        detected=f"{inside} rows in gap events; 0 damaged rows stored",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery="next frame", extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside}))
+
+
+def test_can_fd_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path):
+    s = can_session(serial_scene, tmp_path, FaultConfig(drop_rate=0.005, duplicate_rate=0.005, seed=3),
+                    ["--duration", "3"], "fault-fd-dropdup", fd=True)
+    completed(s)
+    inj = s.summary["injected"]
+    stream = inj["by_class"]["stream"]
+    assert stream["frames_dropped"] > 3 and stream["frames_duplicated"] > 3
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene, can=True)
+        lead, inside, trail = _fd_account(s, log)
+        counts = decoder_counts(log)
+    assert inside <= inj["sample_rows_dropped"] <= lead + inside + trail
+    assert counts.get("duplicate_frames", 0) == stream["frames_duplicated"]  # every repeat seen and dropped
+    assert "incomplete_rows" not in counts  # FD rows are whole in their frame
+    report(Outcome(
+        fault="dropped + duplicated frames (0.005 + 0.005/CAN FD frame)", link="CAN FD (virtual)", order=22,
+        injected=f"{stream['frames_dropped']} frames dropped ({inj['sample_rows_dropped']} rows), "
+                 f"{stream['frames_duplicated']} duplicated",
+        detected=f"{inside} rows in gap events; {counts.get('duplicate_frames', 0)} repeated frames removed",
+        samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
+        recovery="next frame", extra={"wall_s": s.wall_s}))
 
 
 DROP_RATE, DUPLICATE_RATE = 0.01, 0.01

@@ -1,6 +1,7 @@
 """The table of link kinds (`wire.links`): every row resolves on both ends, `rig mock` offers the
 kinds that have an option, each end loads only its own side, and a byte framing is a parameter:
-a framing other than COBS/CRC carries the whole protocol between the driver and the emulator."""
+a framing other than COBS/CRC (a length-prefixed one, and rs-fec) carries the whole protocol
+between the driver and the emulator."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,13 +12,13 @@ import sys
 
 import pytest
 
-from drivers import open_rig
+from drivers import GOOD_COUNTERS, open_rig
 from drivers.base import Rig
 from mock_hw.transports.base import Transport
 from mock_hw.wire import Wire
 from mock_support import REPO, reference_rows, scene_table, served, write_scene
 from rigcore.errors import ProtocolError
-from wire import DELIMITER, ByteFraming, CanMapping, Frame, Message, decode_frame, encode
+from wire import DELIMITER, RS_FEC, ByteFraming, CanMapping, Frame, Message, decode_frame, encode
 from wire.links import BYTES, CAN, CARRIERS, LINK_KINDS, carrier_of, link_kind, resolve
 
 
@@ -116,12 +117,13 @@ def _length_prefixed(msg: Message, seq: int) -> bytes:
 LENGTH_PREFIXED = ByteFraming("length-prefixed", _length_prefixed, LengthPrefixedDecoder, b"")
 
 
-def test_another_byte_framing_carries_the_protocol_end_to_end(tmp_path):
+@pytest.mark.parametrize("framing", [LENGTH_PREFIXED, RS_FEC], ids=lambda f: f.name)
+def test_another_byte_framing_carries_the_protocol_end_to_end(tmp_path, framing):
     """The pty kind with the framing swapped on both ends: identify and stream every row."""
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=250.0))
-    kind = dataclasses.replace(link_kind("pty"), name="pty-length-prefixed", framing=LENGTH_PREFIXED, option=None)
+    kind = dataclasses.replace(link_kind("pty"), name=f"pty-{framing.name}", framing=framing, option=None)
     with served(kind, scene, tmp_path, "") as (spec, summary):
-        with open_rig(spec, framing=LENGTH_PREFIXED) as rig:
+        with open_rig(spec, framing=framing) as rig:
             assert rig.identify() == reference_rows(scene, 0)[1]
             rig.start_stream()
             n = 0
@@ -132,7 +134,8 @@ def test_another_byte_framing_carries_the_protocol_end_to_end(tmp_path):
             rig.stop_stream()
             stats = rig.stats
         final = summary()
-    assert stats.gaps == 0 and stats.link["frames_ok"] > 10 and stats.link["bad_frames"] == 0
+    assert stats.gaps == 0 and stats.link["frames_ok"] > 10
+    assert not any(v for k, v in stats.link.items() if k not in GOOD_COUNTERS)
     assert final["discs_stopped"]
 
 

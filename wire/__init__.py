@@ -5,6 +5,7 @@ Both ends (host drivers and the emulated firmware) use this package and nothing 
 to each other. It sits below `drivers/` and `mock_hw/` and imports only `rigcore`.
 """
 from .can_map import CAN_BITRATE, CAN_CLASSIC, CAN_FD, CanDecoder, CanId, CanMapping, encode_can, load_dbc
+from .fec import RS_FEC, FecDecoder
 from .framing import COBS_CRC, DELIMITER, ByteFraming, Frame, FrameDecoder, decode_frame, encode
 from .messages import (
     COMMANDS,
@@ -33,7 +34,7 @@ from .scaling import accel_to_counts, angle_to_counts, counts_to_accel, counts_t
 
 __all__ = [
     "CAN_BITRATE", "CAN_CLASSIC", "CAN_FD", "CanDecoder", "CanId", "CanMapping", "encode_can", "load_dbc",
-    "COBS_CRC", "DELIMITER", "ByteFraming", "Frame", "FrameDecoder", "decode_frame", "encode",
+    "COBS_CRC", "DELIMITER", "ByteFraming", "Frame", "FrameDecoder", "decode_frame", "encode", "RS_FEC", "FecDecoder",
     "COMMANDS", "N_DISCS", "PROTOCOL_VERSION", "ROW_DTYPE",
     "Ack", "ErrorCode", "Fault", "Heartbeat", "Hello", "Info", "Message", "MsgType", "Nak",
     "Samples", "SetSpeed", "StartStream", "State", "Status", "StopStream",

@@ -11,7 +11,20 @@ import importlib
 from dataclasses import dataclass
 
 from .can_map import CAN_CLASSIC, CAN_FD, FD_DATA_BITRATE, CanMapping
+from .fec import RS_FEC
 from .framing import COBS_CRC, ByteFraming
+
+BYTE_FRAMINGS = (COBS_CRC, RS_FEC)
+"""The byte framings a link may use by name (`rig mock --framing`, `rig acquire --framing`):
+COBS/CRC, the protocol's, and rs-fec for a line with bit errors (docs/protocol.md)."""
+
+
+def byte_framing(name: str) -> ByteFraming:
+    """The byte framing called `name`; ValueError naming the known ones."""
+    for f in BYTE_FRAMINGS:
+        if f.name == name:
+            return f
+    raise ValueError(f"unknown framing {name!r} (known: {', '.join(f.name for f in BYTE_FRAMINGS)})")
 
 
 def resolve(ref: str):

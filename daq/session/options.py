@@ -61,6 +61,14 @@ def _can(v: Any) -> str:
     return s
 
 
+def _framing(v: Any) -> str:
+    from wire.links import byte_framing
+
+    name = _text(v)
+    byte_framing(name)  # ValueError naming the known ones
+    return name
+
+
 def _bitrate(v: Any) -> int:
     x = _number(v)
     if x <= 0 or not x.is_integer():
@@ -127,6 +135,8 @@ OPTIONS: tuple[Option, ...] = (
     Option("can", ("--can",), _can, "CAN link through python-can, e.g. socketcan:can0, virtual:rig, "
            "slcan:/dev/ttyACM0?sleep_after_open=0", "INTERFACE:CHANNEL"),
     Option("bitrate", ("--bitrate",), _bitrate, "CAN bit rate in bit/s (default 1000000)", "B"),
+    Option("framing", ("--framing",), _framing, "byte framing of a serial link: cobs-crc (default) or rs-fec "
+           "(Reed-Solomon protected frames for a line with bit errors; the rig must use the same)", "NAME"),
     Option("speed", ("--speed",), _number, "the same signed spin rate for every disc, rad/s", "RAD_S"),
     Option("speeds", ("--speeds",), _speeds, "signed spin rate of the discs about X, Y, Z, rad/s", "X,Y,Z"),
     Option("duration", ("--duration",), _positive,
@@ -237,6 +247,8 @@ class SessionSettings:
     duration_s: float
     output: Path
     bitrate: int | None = None
+    framing: str | None = None
+    """A byte framing of `wire.links.BYTE_FRAMINGS` for a serial link (None: COBS/CRC)."""
     methods: tuple[str, ...] = ()
     estimator_params: dict[str, str] = field(default_factory=dict)
     overwrite: bool = False
@@ -280,6 +292,9 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
     need("output")
     if "bitrate" in merged and link_key != "can":
         raise SessionError(f"{_origin('bitrate', config, command_line)}: a bit rate applies to a CAN link (--can) only")
+    if "framing" in merged and link_key != "port":
+        raise SessionError(f"{_origin('framing', config, command_line)}: a byte framing applies to a serial link "
+                           "(--port) only")
     if "can_log" in merged and link_key != "can":
         raise SessionError(f"{_origin('can_log', config, command_line)}: a CAN frame log needs a CAN link (--can)")
     speeds = merged[speed_key]
@@ -293,6 +308,7 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
         duration_s=merged["duration"],
         output=Path(merged["output"]),
         bitrate=merged.get("bitrate"),
+        framing=merged.get("framing"),
         methods=methods,
         estimator_params=dict(merged.get("param", {})),
         overwrite=merged.get("overwrite", False),

@@ -13,8 +13,9 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers import Rig, open_rig
+from drivers import GOOD_COUNTERS, Rig, open_rig
 from wire import Fault, State
+from wire.links import byte_framing
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
 
@@ -153,6 +154,8 @@ class Session:
 
     def _open(self) -> Rig:
         kwargs = {}
+        if self.s.framing is not None:
+            kwargs["framing"] = byte_framing(self.s.framing)
         if self.s.is_can:
             if self.s.bitrate is not None:
                 kwargs["bitrate"] = self.s.bitrate
@@ -383,7 +386,7 @@ class Session:
         rate = (n - self._last_samples) / dt if dt > 0 else 0.0
         self._last_tick, self._last_samples = now, n
         link = self._rig.stats.link if self._rig is not None else {}
-        errors = sum(v for k, v in link.items() if k not in ("frames_ok", "bytes_in"))
+        errors = sum(v for k, v in link.items() if k not in GOOD_COUNTERS)
         estimate = ""
         for method, e in self._recorder.latest_estimates.items():
             ok = np.flatnonzero(e.valid)
