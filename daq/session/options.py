@@ -230,6 +230,8 @@ def merge(command_line: dict[str, Any], file_settings: dict[str, Any]) -> dict[s
         if any(k in command_line for k in pair):
             for k in pair:
                 merged.pop(k, None)
+    if "can" in command_line and "framing" not in command_line:
+        merged.pop("framing", None)  # the file's serial link, and its framing, are replaced
     for key, value in command_line.items():
         if key == "param":
             value = _params(value)
