@@ -22,6 +22,7 @@ BELOW = {
     "estimator": {"rigcore"},
     "bench": {"rigcore", "estimator", "mock_hw"},
     "daq": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench"},
+    "tools": {"rigcore", "wire", "drivers", "mock_hw", "estimator", "bench", "daq"},
 }
 """Project package -> the project packages it may import."""
 PACKAGES = sorted(p.parent.name for p in REPO.glob("*/__init__.py"))
