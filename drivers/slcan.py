@@ -35,6 +35,8 @@ class SlcanBus(slcanBus):
     def _read(self, timeout: float | None) -> str | None:
         """The next line, as upstream's `_read` returns it (terminator included), or None when
         none is complete within `timeout`."""
+        if self._lines:  # most calls: a line read before is waiting
+            return self._lines.popleft()
         deadline = serial.Timeout(timeout)
         port = self.serialPortOrig
         with error_check("Could not read from serial device"):

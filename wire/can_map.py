@@ -77,6 +77,9 @@ class CanId(enum.IntEnum):
 
 ROW_FRAMES = (CanId.ROW_TIME, CanId.DISC_X, CanId.DISC_Y, CanId.DISC_Z)
 """The frames of one sample row, in the order the rig sends them."""
+_ID_OF = {int(c): c for c in CanId}
+_ROW_BIT = {cid: 1 << i for i, cid in enumerate(ROW_FRAMES)}
+"""Each row frame's bit in a pending row's mask (lookups: the decoder sees thousands a second)."""
 
 ROW_TIME_DTYPE = np.dtype([("seq", "<u2"), ("t_us", "<u4"), ("rate", "<i2")])
 DISC_DTYPE = np.dtype([("seq", "<u2"), ("accel_counts", "<i4"), ("encoder_counts", "<u2")])
@@ -258,13 +261,12 @@ class CanDecoder:
 
     def feed(self, arbitration_id: int, data: bytes) -> list[Frame]:
         """Messages completed by this frame (Samples come in batches of `batch_rows`)."""
-        try:
-            cid = CanId(arbitration_id)
-        except ValueError:
+        cid = _ID_OF.get(arbitration_id)
+        if cid is None:
             self.unknown_types += 1
             return []
         try:
-            if cid in ROW_FRAMES:
+            if cid in _ROW_BIT:
                 out = self._row_part(cid, bytes(data))
             elif cid == CanId.ROWS_FD:
                 out = self._rows_fd(bytes(data))
@@ -357,7 +359,7 @@ class CanDecoder:
         row = self._pending.get(ext)
         if row is None:
             row = self._pending[ext] = [0, 0, [0] * N_DISCS, [0] * N_DISCS, 0]
-        bit = 1 << ROW_FRAMES.index(cid)
+        bit = _ROW_BIT[cid]
         if row[4] & bit:
             self.duplicate_frames += 1
             return []
