@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import re
 import signal
 import subprocess
@@ -28,7 +29,8 @@ import numpy as np
 import psutil
 import tomli_w
 
-from bench.machine import machine_info
+from tools.args import positive_float
+from tools.machine import platform_cpus
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
@@ -165,7 +167,7 @@ def run_case(case: Case, folder: Path, seconds: float) -> Result:
 
 def framing_trade(seconds: float, folder: Path) -> list[str]:
     """Bytes per row, codec CPU per frame and fast rows/s of the serial driver, per framing."""
-    from drivers import open_rig
+    from tools.bench_link import stream
     from wire import Samples
     from wire.links import BYTE_FRAMINGS
 
@@ -187,37 +189,21 @@ def framing_trade(seconds: float, folder: Path) -> list[str]:
         codec_us = (time.process_time() - c0) / reps * 1e6
         mock = Mock(scene, ("--pty", "--framing", framing.name), folder / "fast.json", fast=True)
         try:
-            fast = _fast_rows_s(open_rig, mock.url, framing, seconds)
+            fast, _ = stream(mock.url, seconds, framing=framing)
         finally:
             mock.stop()
         lines.append(f"| {framing.name} | {len(frame) / n:.1f} | {codec_us:.0f} | {fast:,.0f} |")
     return lines
 
 
-def _fast_rows_s(open_rig, url: str, framing, seconds: float) -> float:
-    with open_rig(url, framing=framing) as rig:
-        rig.identify()
-        rig.start_stream()
-        it = rig.batches()
-        next(it)
-        rows, t0 = 0, time.perf_counter()
-        for b in it:
-            rows += len(b)
-            if time.perf_counter() - t0 >= seconds:
-                break
-        rate = rows / (time.perf_counter() - t0)
-        rig.stop_stream()
-    return rate
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seconds", type=float, default=10.0, metavar="S", help="seconds recorded per row (default 10)")
+    p.add_argument("--seconds", type=positive_float, default=10.0, metavar="S",
+                   help="seconds recorded per row (default 10)")
     p.add_argument("--only", action="append", metavar="TEXT", help="only the rows whose name contains TEXT")
     p.add_argument("--no-trade", action="store_true", help="skip the framing trade table")
     args = p.parse_args(argv)
-    m = machine_info()
-    print(f"machine: {m['platform']}, {m['cpu']}, {m['cpu_count']} CPUs, Python {m['python']}, "
+    print(f"machine: {platform_cpus()}, Python {platform.python_version()}, "
           f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"rig mock --realtime -> rig acquire --speed 100 --duration {args.seconds:g}, scene {SCENE.name} "
           f"at each row's rate, 3 discs")
