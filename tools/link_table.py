@@ -7,7 +7,7 @@ each with and without a busy process competing for the cores, and COBS/CRC besid
 line with bit errors. Then the framing trade: bytes per row, codec time per frame, and
 as-fast-as-possible rows/s of the serial driver for each framing.
 
-    python -m tools.link_table [--seconds S] [--only NAME ...]
+    scripts/link_table [--seconds S] [--only TEXT ...] [--no-trade]
 """
 from __future__ import annotations
 
@@ -197,7 +197,8 @@ def framing_trade(seconds: float, folder: Path) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="scripts/link_table", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=positive_float, default=10.0, metavar="S",
                    help="seconds recorded per row (default 10)")
     p.add_argument("--only", action="append", metavar="TEXT", help="only the rows whose name contains TEXT")
