@@ -1,10 +1,11 @@
 """The README's link table: for each link the emulated rig serves, `rig acquire` records in real
 time from `rig mock` (both their own processes) and the table gives rows/s sustained, rows lost
 and the CPU share of `rig acquire` while recording (CPU seconds of the process over the wall
-seconds between its first and last status line at speed). Baselines in the same run: the
-slcan link with python-can's own `slcanBus` (one byte per read) beside `drivers.slcan.SlcanBus`,
-each with and without a busy process competing for the cores, and COBS/CRC beside rs-fec on a
-line with bit errors. Then the framing trade: bytes per row, codec time per frame, and
+seconds between its first and last status line at speed), with no live estimator
+(`--method none`) but in one row, which runs `rig acquire`'s default one. Baselines in the
+same run: the slcan link with python-can's own `slcanBus` (one byte per read) beside
+`drivers.slcan.SlcanBus`, each with and without a busy process competing for the cores, and
+COBS/CRC beside rs-fec on a line with bit errors. Then the framing trade: bytes per row, codec time per frame, and
 as-fast-as-possible rows/s of the serial driver for each framing.
 
     scripts/link_table [--seconds S] [--only TEXT ...] [--no-trade]
@@ -52,13 +53,14 @@ class Case:
     """A busy process (a Python loop) competes for the cores during the run."""
     upstream_slcan: bool = False
     """`rig acquire` with python-can's own slcanBus instead of drivers.slcan.SlcanBus."""
-    methods: tuple[str, ...] = ()
+    methods: tuple[str, ...] = ("none",)
+    """`rig acquire --method`: no live estimator unless a row asks; () for its default (kalman)."""
 
 
 SLCAN = "--can slcan:{url}?sleep_after_open=0"
 CASES = (
     Case("serial pty", 4000, ("--pty",), "--port {url}"),
-    Case("serial pty, live kalman", 4000, ("--pty",), "--port {url}", methods=("kalman",)),
+    Case("serial pty, the default live estimator (kalman)", 4000, ("--pty",), "--port {url}", methods=()),
     Case("serial TCP", 4000, ("--tcp",), "--port {url}"),
     Case("serial pty, 1e-3 bit errors/byte, cobs-crc", 4000, ("--pty", "--bit-error-rate", "1e-3"), "--port {url}"),
     Case("serial pty, 1e-3 bit errors/byte, rs-fec", 4000, ("--pty", "--framing", "rs-fec", "--bit-error-rate", "1e-3"),
