@@ -126,11 +126,16 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
                "note": "rows in flight after the STOP_STREAM acknowledgement are taken too"}))
 
 
+NO_ESTIMATOR = ("--method", "none")
+"""The link is what these sessions measure: no live estimate (at 4000 rows/s as fast as the
+link goes, a live estimator would set the pace)."""
+
+
 def test_serial_bit_errors_with_rs_fec_keep_nine_rows_in_ten(serial_scene, tmp_path):
     """The noisy line of the COBS/CRC case above (1e-3 per byte, here in 5 ms frames of 20 rows,
     of which about half are hit) with the rs-fec framing on both ends: one byte per 62 mended."""
     s = serial_session(serial_scene, tmp_path, ["--framing", "rs-fec", "--bit-error-rate", "1e-3", "--fault-seed", "5",
-                                                "--batch-ms", "5"], ["--framing", "rs-fec", "--duration", "3"])
+                                                "--batch-ms", "5"], ["--framing", "rs-fec", "--duration", "3", *NO_ESTIMATOR])
     completed(s)
     inj = s.summary["injected"]
     with LogReader(s.log) as log:
@@ -163,7 +168,7 @@ def _fd_account(s, log) -> tuple[int, int, int]:
 def test_can_fd_bit_errors_lose_exactly_the_rows_of_the_frames_hit(serial_scene, tmp_path, ber):
     """CAN FD at the rig's 4000 rows/s: a frame with a flipped bit fails the bus CRC and its two
     rows are lost; every other row is stored as sent."""
-    s = can_session(serial_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=1), ["--duration", "3"],
+    s = can_session(serial_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=1), ["--duration", "3", *NO_ESTIMATOR],
                     f"fault-fd-ber-{ber:g}", fd=True)
     completed(s)
     inj = s.summary["injected"]
@@ -183,7 +188,7 @@ def test_can_fd_bit_errors_lose_exactly_the_rows_of_the_frames_hit(serial_scene,
 
 def test_can_fd_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path):
     s = can_session(serial_scene, tmp_path, FaultConfig(drop_rate=0.005, duplicate_rate=0.005, seed=3),
-                    ["--duration", "3"], "fault-fd-dropdup", fd=True)
+                    ["--duration", "3", *NO_ESTIMATOR], "fault-fd-dropdup", fd=True)
     completed(s)
     inj = s.summary["injected"]
     stream = inj["by_class"]["stream"]

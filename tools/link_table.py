@@ -21,6 +21,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -37,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
 SCENE = ROOT / "scenes" / "white-noise-4k.toml"
 STATUS = re.compile(r"rig acquire: recording\s.*samples (\d+)")
+GUARD_FACTOR, GUARD_S = 4, 60
+"""A row whose `rig acquire` has not ended after this many times its duration plus this is killed."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,8 @@ def run_case(case: Case, folder: Path, seconds: float) -> Result:
                                  "--progress", *methods], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         ps = psutil.Process(proc.pid)
+        guard = threading.Timer(GUARD_FACTOR * seconds + GUARD_S, proc.kill)  # a hung session ends the row
+        guard.start()
         first = last = None
         for line in proc.stderr:  # a status line every 0.25 s: CPU time and rows at each
             m = STATUS.match(line)
@@ -142,6 +147,7 @@ def run_case(case: Case, folder: Path, seconds: float) -> Result:
                     break
                 first, last = first or sample, sample
         proc.wait()
+        guard.cancel()
     finally:
         if busy is not None:
             busy.kill()
@@ -162,6 +168,8 @@ def run_case(case: Case, folder: Path, seconds: float) -> Result:
     r.extra = {"overrun": summary["rows_overrun"], "injected": summary["injected"]}
     if summary["injected"]["frames_corrupted"]:
         r.note = f"{r.stored / max(1, r.stored + r.lost):.1%} of the rows intact"
+    if proc.returncode == -signal.SIGKILL:
+        r.note = f"did not end within {GUARD_FACTOR * seconds + GUARD_S:g} s: killed"
     if summary["rows_overrun"]:
         r.note = (r.note + "; " if r.note else "") + f"rig dropped {summary['rows_overrun']} rows (TX_OVERRUN)"
     return r
