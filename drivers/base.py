@@ -78,10 +78,11 @@ GOOD_COUNTERS = ("frames_ok", "bytes_in", "corrected_bytes")
 """Decoder counters of things that went right (the rest count frames dropped)."""
 _END = object()
 """Queued after the last batch of a stream."""
-DISPATCH_S = 0.05
+DISPATCH_S = 0.1
 """Rows are handed to `batches()` once this much has gathered (or the link is quiet, or a
-reply or status follows them): about 20 batches a second, not one per SAMPLES frame, so that
-a session spends its time on rows, not on wake-ups (docs/protocol.md, "Backends and threads")."""
+reply or a FAULT status follows them): about 10 batches a second, not one per SAMPLES frame,
+so that a session spends its time on rows, not on wake-ups (docs/protocol.md, "Backends and
+threads")."""
 STOP_QUIET_S = 0.25
 """After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
 queued rows) are taken until none has come for this long."""
@@ -392,11 +393,18 @@ class Rig(ABC):
                     if not held:
                         held_since = started
                     held.append(f.msg)
-                else:  # replies and status keep their place after the rows before them
-                    self._dispatch_all(held)
+                else:
+                    if not self._passes_rows(f.msg):  # it keeps its place after the rows before it
+                        self._dispatch_all(held)
                     self._dispatch(f.msg)
             if held and (not frames or time.monotonic() - held_since >= DISPATCH_S):
                 self._dispatch_all(held)
+
+    @staticmethod
+    def _passes_rows(msg: Message) -> bool:
+        """A STATUS that does not end the stream (the reply to each heartbeat) may overtake the
+        rows held back: it changes nothing they depend on."""
+        return isinstance(msg, Status) and msg.state != State.FAULT
 
     def _dispatch_all(self, msgs: list[Message]) -> None:
         """Dispatch `msgs` (consecutive SAMPLES joined into one) and empty the list."""

@@ -31,7 +31,7 @@ class SerialRig(Rig):
     reads whatever is waiting (`read(in_waiting or 1)`, gathering up to 64 KiB while more is
     waiting); for URL ports (sockets), whose `in_waiting` only says whether anything is there,
     it waits for one byte and then takes what has arrived, up to 64 KiB. While streaming it
-    waits GATHER_S before a read unless the last one took PTY_READ_BYTES or more."""
+    waits GATHER_S (100 ms) before a read unless the last one took PTY_READ_BYTES or more."""
 
     def __init__(self, url: str, *, baudrate: int = 2_000_000, framing: ByteFraming = COBS_CRC, **rig_kwargs) -> None:
         super().__init__(url, **rig_kwargs)
