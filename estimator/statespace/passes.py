@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-from .layout import NB, NX
+from .layout import FASTMATH, NB, NX
 from .model import measurement, predict, update_disc, update_zero
 
 QUADRATIC_RATE_VAR = 0.1 ** 2
@@ -15,12 +15,15 @@ QUADRATIC_RATE_VAR = 0.1 ** 2
 this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms too."""
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
-            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, out_x, out_p, out_nis, out_ll):
+            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, pinned, out_x, out_p, out_nis, out_ll):
     """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
     out_x[k], out_p[k] hold the filtered state and covariance, out_nis[k, d] disc d's normalised
-    innovation (NaN if unused), out_ll[k] the block's log-likelihood. Returns the total."""
+    innovation (NaN if unused), out_ll[k] the block's log-likelihood. Returns the total.
+    With use_lin, the measurement is linearised about x_lin[k] (a previous pass's smoothed
+    states) instead of the running estimate, and its second-order rate terms count where
+    pinned[k] (that pass knew the rate there) as well as where this filter knows it."""
     m = np.empty((NX, NX))
     beta = np.empty(NB)
     jac = np.empty((NB, NX))
@@ -38,7 +41,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
         carry[1] = t[k]
         ll = 0.0
         # the second-order rate terms inform the rate only once it is pinned down (see measurement)
-        quadratic = max(p[6, 6], p[7, 7], p[8, 8]) < QUADRATIC_RATE_VAR
+        quadratic = max(p[6, 6], p[7, 7], p[8, 8]) < QUADRATIC_RATE_VAR or (use_lin and pinned[k])
         for d in range(3):
             out_nis[k, d] = np.nan
             if count[k, d] == 0:
@@ -61,7 +64,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
     return total
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def _cholesky(a):
     """Lower Cholesky factor of a (in place); False if a is not positive definite."""
     n = a.shape[0]
@@ -83,7 +86,7 @@ def _cholesky(a):
     return True
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s, p_s,
                   xp, pp, m, ch, ct, dp, tmp):
     """One RTS step: the smoothed state of a block (x_s, p_s) from its filtered state and the
@@ -95,7 +98,7 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
             pp[a, b] = p_f[a, b]
     predict(xp, pp, dt, tau_v, tau_d, q_v, q_d, m)  # m = Phi P_f
     jitter = 0.0
-    while True:
+    for _ in range(12):
         for a in range(n):
             for b in range(n):
                 ch[a, b] = pp[a, b]
@@ -103,6 +106,12 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
         if _cholesky(ch):
             break
         jitter = 1e-12 * max(1.0, np.trace(pp) / n) if jitter == 0.0 else jitter * 100.0
+    else:  # not a covariance any more (NaN): the smoothed state is the filtered one
+        for a in range(n):
+            x_s[a] = x_f[a]
+            for b in range(n):
+                p_s[a, b] = p_f[a, b]
+        return
     # C' = P_p^-1 (Phi P_f): solve with the factor, column by column
     for a in range(n):
         for b in range(n):
@@ -142,7 +151,7 @@ def backward_step(dt, x_f, p_f, x_s_next, p_s_next, tau_v, tau_d, q_v, q_d, x_s,
             p_s[b, a] = v
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
     """RTS over blocks 0..K-1: x_s, p_s start from the last block's filtered (or given) values at
     index K-1 and are filled down to 0."""
@@ -154,7 +163,7 @@ def backward_all(t, x_f, p_f, tau_v, tau_d, q_v, q_d, x_s, p_s):
                       x_s[k], p_s[k], xp, w[0], w[1], w[2], w[3], w[4], w[5])
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def fixed_lag(t, x_f, p_f, j_out, k_out, t_out, tau_v, tau_d, q_v, q_d, xk, xk1, pk, pk1):
     """For each output i: the states at blocks k = k_out[i] and k + 1 smoothed with the blocks up
     to j = j_out[i] (RTS back from j's filtered state). With j <= k (no block after the output
