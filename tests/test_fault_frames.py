@@ -21,6 +21,8 @@ from fault_support import (SERIAL_ODR_HZ, Outcome, can_scene, can_session, check
                            decoder_counts, duplicate_rows, events, gap_rows, max_gap_s, report, serial_scene,
                            serial_session)
 from mock_hw.faults import FaultConfig
+from mock_support import scene_table, write_scene
+from tools.link_table import corrupted_rows
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -154,6 +156,20 @@ def test_serial_bit_errors_with_rs_fec_keep_nine_rows_in_ten(serial_scene, tmp_p
         samples_sent=sent, samples_stored=n, samples_lost=sent - n,
         recovery="next frame (Reed-Solomon mends one byte per 62)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside}))
+
+
+def test_the_link_tables_count_of_corrupted_rows_sees_a_row_that_is_not_the_rigs(serial_scene, tmp_path):
+    """scripts/link_table's `rows corrupted` is 0 for the rows the rig sent and counts nearly every
+    row when compared with another seed's rows (an accel within half a count of the other seed's
+    on all three discs is rare)."""
+    s = serial_session(serial_scene, tmp_path, [], ["--duration", "1", *NO_ESTIMATOR])
+    completed(s)
+    other = write_scene(tmp_path / "other-seed.toml", scene_table(odr_hz=SERIAL_ODR_HZ, duration_s=600.0,
+                                                                   start_from_rest=False, seed=12))
+    with LogReader(s.log) as log:
+        n = check_rows(log, serial_scene)
+        assert corrupted_rows(log, serial_scene) == 0
+        assert corrupted_rows(log, other) >= 0.99 * n > 0
 
 
 def _fd_account(s, log) -> tuple[int, int, int]:

@@ -1,12 +1,13 @@
 """The README's link table: for each link the emulated rig serves, `rig acquire` records in real
-time from `rig mock` (both their own processes) and the table gives rows/s sustained, rows lost
-and the CPU share of `rig acquire` while recording (CPU seconds of the process over the wall
-seconds between its first and last status line at speed), with no live estimator
-(`--method none`) but in one row, which runs `rig acquire`'s default one. Baselines in the
-same run: the slcan link with python-can's own `slcanBus` (one byte per read) beside
-`drivers.slcan.SlcanBus`, each with and without a busy process competing for the cores, and
-COBS/CRC beside rs-fec on a line with bit errors. Then the framing trade: bytes per row, codec time per frame, and
-as-fast-as-possible rows/s of the serial driver for each framing.
+time from `rig mock` (both their own processes) and the table gives rows/s sustained, rows lost,
+rows stored corrupted (against the Simulator's row of each sequence number) and the CPU share of
+`rig acquire` while recording (CPU seconds of the process over the wall seconds between its first
+and last status line at speed), with no live estimator (`--method none`) but in one row, which
+runs `rig acquire`'s default one. Baselines in the same run: the slcan link with python-can's own
+`slcanBus` (one byte per read) beside `drivers.slcan.SlcanBus`, each with and without a busy
+process competing for the cores, and COBS/CRC beside rs-fec on a line with bit errors. Then the
+framing trade: bytes per row, codec time per frame, and as-fast-as-possible rows/s of the serial
+driver for each framing.
 
     scripts/link_table [--seconds S] [--only TEXT ...] [--no-trade]
 """
@@ -91,6 +92,8 @@ class Result:
     stored: int = 0
     lost: int = 0
     cpu: float = float("nan")
+    corrupted: int = 0
+    """Stored rows that differ from the Simulator's row of their sequence number."""
     rc: int = 0
     note: str = ""
     extra: dict = field(default_factory=dict)
@@ -122,8 +125,28 @@ class Mock:
         return json.loads(self.log.read_text())
 
 
+def corrupted_rows(log, scene: Path) -> int:
+    """Stored rows that are not the Simulator's row for their sequence number (same scene,
+    after the wire's quantisation: time to 0.5 us, accel and angle to half a count), so a row
+    damaged on the line and stored anyway is counted, not just a row lost."""
+    from mock_hw.model import Simulator, load_scene
+
+    n = log.n_samples
+    seq = log.column("samples/seq", 0, n)
+    sim = Simulator(load_scene(scene), unbounded=True)
+    ref = sim.next_block(int(seq.max()) + 1).samples
+    info = sim.rig_info()
+    bad = np.abs(log.column("samples/t", 0, n) - ref.t_s[seq]) > 0.5e-6 * (1 + 1e-9) + 1e-9
+    accel_err = np.abs(log.column("samples/accel", 0, n) - ref.accel_m_s2[seq])
+    bad |= np.any(accel_err > 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9), axis=1)
+    d = np.mod(log.column("samples/angle", 0, n) - ref.angle_rad[seq] + np.pi, 2 * np.pi) - np.pi
+    bad |= np.any(np.abs(d) * info.encoder_cpr / (2 * np.pi) > 0.5 + 1e-6, axis=1)
+    return int(np.count_nonzero(bad))
+
+
 def run_case(case: Case, folder: Path, seconds: float) -> Result:
-    mock = Mock(scene_at(folder, case.odr_hz), case.mock, folder / "mock.json")
+    scene = scene_at(folder, case.odr_hz)
+    mock = Mock(scene, case.mock, folder / "mock.json")
     out = folder / "run.h5"
     out.unlink(missing_ok=True)
     link = case.acquire.format(url=mock.url).split()
@@ -163,6 +186,7 @@ def run_case(case: Case, folder: Path, seconds: float) -> Result:
         with LogReader(out) as log:
             r.stored = log.n_samples
             seq = log.column("samples/seq") if r.stored else np.zeros(0, dtype=np.int64)
+            r.corrupted = corrupted_rows(log, scene) if r.stored else 0
         # rows the rig produced from the first stored to the last that are not in the log
         r.lost = int(seq[-1] - seq[0] + 1 - len(seq)) if len(seq) else 0
     r.extra = {"overrun": summary["rows_overrun"], "injected": summary["injected"]}
@@ -218,8 +242,8 @@ def main(argv: list[str] | None = None) -> int:
           f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"rig mock --realtime -> rig acquire --speed 100 --duration {args.seconds:g}, scene {SCENE.name} "
           f"at each row's rate, 3 discs")
-    print("\n| link | rows/s of 3 discs | rows/s sustained | rows lost | CPU of rig acquire (one core) | note |")
-    print("|---|---|---|---|---|---|")
+    print("\n| link | rows/s of 3 discs | rows/s sustained | rows lost | rows corrupted | CPU of rig acquire (one core) | note |")
+    print("|---|---|---|---|---|---|---|")
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -230,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
             ok &= r.rc == 0
             lost = f"{r.lost} of {r.stored + r.lost}"
             rc = "" if r.rc == 0 else f"; exit {r.rc}"
-            print(f"| {case.name} | {case.odr_hz:g} | {r.rows_s:,.0f} | {lost} | {r.cpu:.1%} | {r.note}{rc} |",
+            print(f"| {case.name} | {case.odr_hz:g} | {r.rows_s:,.0f} | {lost} | {r.corrupted} | {r.cpu:.1%} | {r.note}{rc} |",
                   flush=True)
         if not args.no_trade:
             print("\nframing trade (same scene, no bit errors):\n")
