@@ -74,13 +74,20 @@ class RigStats:
     """The backend decoder's counters (e.g. frames_ok, crc_errors, cobs_errors, unknown_types)."""
 
 
+GOOD_COUNTERS = ("frames_ok", "bytes_in", "corrected_bytes")
+"""Decoder counters of things that went right (the rest count frames dropped)."""
 _END = object()
+"""Queued after the last batch of a stream."""
+DISPATCH_S = 0.1
+"""Rows are handed to `batches()` once this much has gathered (or the link is quiet, or a
+reply or a FAULT status follows them): about 10 batches a second, not one per SAMPLES frame,
+so that a session spends its time on rows, not on wake-ups (docs/protocol.md, "Backends and
+threads")."""
 STOP_QUIET_S = 0.25
 """After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
 queued rows) are taken until none has come for this long."""
 STOP_DRAIN_MAX_S = 2.0
 """...but for no longer than this."""
-"""Queued after the last batch of a stream."""
 
 
 class Rig(ABC):
@@ -365,19 +372,45 @@ class Rig(ABC):
                 return
 
     def _read_loop(self) -> None:
+        held: list[Message] = []
+        """SAMPLES received but not handed on yet (at most DISPATCH_S old, see below)."""
+        held_since = 0.0
         while not self._closing.is_set():
+            started = time.monotonic()
             try:
                 frames = self._receive()
             except LinkError as exc:
                 if not self._closing.is_set():
+                    self._dispatch_all(held)
                     self._link_error = exc
                     self._event("link_lost", str(exc))
                     self._replies.put(_END)
                     self._batches.put(_END)
                 return
             self._check_link_counters()
-            for msg in coalesce([f.msg for f in frames]):
-                self._dispatch(msg)
+            for f in frames:
+                if isinstance(f.msg, Samples):
+                    if not held:
+                        held_since = started
+                    held.append(f.msg)
+                else:
+                    if not self._passes_rows(f.msg):  # it keeps its place after the rows before it
+                        self._dispatch_all(held)
+                    self._dispatch(f.msg)
+            if held and (not frames or time.monotonic() - held_since >= DISPATCH_S):
+                self._dispatch_all(held)
+
+    @staticmethod
+    def _passes_rows(msg: Message) -> bool:
+        """A STATUS that does not end the stream (the reply to each heartbeat) may overtake the
+        rows held back: it changes nothing they depend on."""
+        return isinstance(msg, Status) and msg.state != State.FAULT
+
+    def _dispatch_all(self, msgs: list[Message]) -> None:
+        """Dispatch `msgs` (consecutive SAMPLES joined into one) and empty the list."""
+        for msg in coalesce(msgs):
+            self._dispatch(msg)
+        msgs.clear()
 
     def _dispatch(self, msg: Message) -> None:
         if isinstance(msg, Samples):
@@ -426,7 +459,7 @@ class Rig(ABC):
     def _check_link_counters(self) -> None:
         counters = self._link_counters()
         grown = {k: v - self._last_link_counters.get(k, 0) for k, v in counters.items()
-                 if k not in ("frames_ok", "bytes_in") and v > self._last_link_counters.get(k, 0)}
+                 if k not in GOOD_COUNTERS and v > self._last_link_counters.get(k, 0)}
         self._last_link_counters = counters
         if grown:
             self._event("decoder_error", ", ".join(f"{k} +{v}" for k, v in sorted(grown.items())))

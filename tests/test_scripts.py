@@ -77,6 +77,7 @@ def test_each_tool_answers_help(tool, capsys):
     ("bench_codec", ["many"], "expected a whole number"),
     ("bench_codec", ["1000", "0"], "must be >= 1"),
     ("bench_link", ["0"], "must be > 0"),
+    ("link_table", ["--seconds", "0"], "must be > 0"),
     ("bench_estimators", ["ten"], "expected a number"),
     ("bench_acquire", ["--method", "smoother"], "invalid choice"),
     ("soak", ["--minutes", "-1"], "must be > 0"),

@@ -26,7 +26,7 @@ import numpy as np
 import serial
 import tomli_w
 
-from drivers import open_rig
+from drivers import GOOD_COUNTERS, open_rig
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import virtual_rig
@@ -125,9 +125,10 @@ class Mock:
         return self.proc.communicate(timeout=30)[1].strip().splitlines()[-1]
 
 
-def stream(spec: str, duration_s: float) -> tuple[float, object]:
-    """Rows/s delivered by the driver over duration_s (after the first batch), and its stats."""
-    with open_rig(spec) as rig:
+def stream(spec: str, duration_s: float, **rig_kwargs) -> tuple[float, object]:
+    """Rows/s delivered by the driver over duration_s (after the first batch), and its stats;
+    `rig_kwargs` go to open_rig (e.g. framing)."""
+    with open_rig(spec, **rig_kwargs) as rig:
         rig.identify()
         rig.start_stream()
         it = rig.batches()
@@ -145,7 +146,7 @@ def stream(spec: str, duration_s: float) -> tuple[float, object]:
 
 def lossless(stats) -> bool:
     return stats.gaps == 0 and stats.lost_rows == 0 and not any(
-        v for k, v in stats.link.items() if k not in ("frames_ok", "bytes_in"))
+        v for k, v in stats.link.items() if k not in GOOD_COUNTERS)
 
 
 def main(argv: list[str] | None = None) -> int:
