@@ -21,8 +21,8 @@ from .estimates import Estimates
 from .params import param
 from .spec import ChartStyle, MethodSpec
 from .statespace.blockstats import Blocks, BlockStream
-from .statespace.engine import (JERK_MIN, FilterState, Model, busiest_span, noise_variance, run_backward,
-                                 run_forward, tune)
+from .statespace.engine import (JERK_MIN, TUNE_ANGULAR_JERK_FACTOR, FilterState, Model, busiest_span,
+                                 noise_variance, run_backward, run_forward, tune)
 from .statespace.output import consistency_ratio, inconsistent, interpolate, local_level, make_estimates
 from .statespace.params import StateSpaceParams
 from .statespace.rest import rest_blocks
@@ -79,7 +79,8 @@ class SmootherEstimator(Estimator):
         rest = (rest_blocks(blocks, var, p.rest_window_s, p.rest_vibration_m_s2) if p.rest
                 else np.zeros(len(blocks), bool))
         span = busiest_span(blocks.t_s, rest, p.tune_span_s)
-        jerk = p.jerk_density or tune(rig, p, var, blocks.sub(span), rest[span])
+        jerk = p.jerk_density or tune(rig, p, var, blocks.sub(span), rest[span],
+                                      angular_jerk_factor=TUNE_ANGULAR_JERK_FACTOR)
         model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
         f = run_forward(model, blocks, rest, FilterState.start(model))
         x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)
@@ -89,7 +90,8 @@ class SmootherEstimator(Estimator):
         if p.iterate:
             if p.jerk_density is None:
                 jerk = tune(rig, p, var, blocks.sub(span), rest[span], xatol=0.2, maxiter=10,
-                            about=(x_s[span], p_s[span]), bounds=(max(JERK_MIN, jerk / 100.0), jerk * 1.5))
+                            about=(x_s[span], p_s[span]), bounds=(max(JERK_MIN, jerk / 100.0), jerk * 1.5),
+                            angular_jerk_factor=TUNE_ANGULAR_JERK_FACTOR)
                 model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
             f = run_forward(model, blocks, rest, FilterState.start(model), about=(x_s, p_s))
             x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)

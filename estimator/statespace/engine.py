@@ -27,6 +27,13 @@ SPARSE_GROUP = 24
 NOISE_BLOCKS = 2000
 """The noise variance comes from about this many blocks spread over the record."""
 JERK_MIN, JERK_MAX = 0.01, 1e5
+TUNE_ANGULAR_JERK_FACTOR = 4.0
+"""While the smoother tunes its jerk density, the body rate may change this much faster than the
+model's angular jerk density says: a rate that changes faster than the model allows (gusts)
+otherwise passes for jerk of the force (the shipped quadcopter scene: 520 instead of about 30,
+0.26 m/s^2 RMS instead of 0.04). The flights and the real record tune the same either way. The
+live filter, which tunes on its first 3 s, does not: there it lowered the jerk until the rate on
+the rate-step scenes was 0.08 rad/s RMS instead of 0.004."""
 """The range the tuning searches."""
 REST_RATE_VAR = 1e-4
 """Per-block variance of the at-rest Omega = 0 measurement ((0.01 rad/s)^2: about 0.001 rad/s
@@ -182,13 +189,14 @@ def _sparse_noise_variance(blocks: Blocks, d: int) -> float:
 
 def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray,
          xatol: float = 0.1, maxiter: int = 20, about: tuple[np.ndarray, np.ndarray] | None = None,
-         bounds: tuple[float, float] | None = None) -> float:
+         bounds: tuple[float, float] | None = None, angular_jerk_factor: float = 1.0) -> float:
     """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
     scalar search over its logarithm (to within xatol, at most maxiter filter passes) on the
     innovations' log-likelihood of the forward filter (linearised about `about`, see
     `run_forward`), between `bounds` (default JERK_MIN, JERK_MAX). Only blocks where every disc
     holds its rate count: a spin-up or reversal fits the block's linear disc-rate model worst,
-    and the tuning would take that misfit for motion."""
+    and the tuning would take that misfit for motion. The body rate is given angular_jerk_factor
+    times its angular jerk density meanwhile (see TUNE_ANGULAR_JERK_FACTOR)."""
     from scipy.optimize import minimize_scalar  # imported here: only the offline tuning needs it
 
     if len(blocks) < 10:
@@ -198,7 +206,7 @@ def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, res
     steady = ~(np.abs(blocks.rate_dot_rad_s2) * 2.0 * np.pi > p.rate_tolerance * w * w).any(axis=1)
 
     def cost(z):
-        model = Model.build(rig, p, var, math.exp(z), p.angular_jerk_density)
+        model = Model.build(rig, p, var, math.exp(z), angular_jerk_factor * p.angular_jerk_density)
         try:
             f = run_forward(model, blocks, rest, FilterState.start(model), about)
         except ZeroDivisionError:  # a tuning far off makes the filter singular: the worst cost
