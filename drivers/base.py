@@ -75,6 +75,10 @@ class RigStats:
 
 
 _END = object()
+_HURRY = object()
+"""Queued to wake a command waiting for its reply once `hurry()` was called."""
+HURRY_WAIT_S = 0.2
+"""After `hurry()`, the longest wait for any reply (and a command is not sent again)."""
 STOP_QUIET_S = 0.25
 """After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
 queued rows) are taken until none has come for this long."""
@@ -120,6 +124,7 @@ class Rig(ABC):
         self._assembler: SampleAssembler | None = None
         self._streaming = False
         self._closing = threading.Event()
+        self._hurry = threading.Event()
         self._closed = False
         self._link_error: LinkError | None = None
         self._last_link_counters: dict[str, int] = {}
@@ -239,11 +244,19 @@ class Rig(ABC):
         until the link has been quiet for STOP_QUIET_S after the rig's ACK)."""
         self._command(StopStream(), Ack)
         deadline = time.monotonic() + STOP_DRAIN_MAX_S
-        while self._streaming and time.monotonic() < deadline:
+        while self._streaming and not self._hurry.is_set() and time.monotonic() < deadline:
             self._rows_arrived.clear()
             if not self._rows_arrived.wait(STOP_QUIET_S):
                 break
         self._end_stream()
+
+    def hurry(self) -> None:
+        """Cut short what the caller waits for (a second Ctrl-C): from now on every command is
+        sent once and its reply awaited for at most HURRY_WAIT_S, and `stop_stream` does not wait
+        for rows still in flight. Safe from any thread."""
+        self._hurry.set()
+        self._replies.put(_HURRY)
+        self._rows_arrived.set()
 
     def heartbeat(self) -> None:
         """Send one HEARTBEAT (the rig replies STATUS, kept in `last_status`)."""
@@ -308,8 +321,8 @@ class Rig(ABC):
         with self._command_lock:
             while True:  # replies to earlier commands that timed out are stale now
                 try:
-                    self._replies.get_nowait()
-                    self._stats.stray_replies += 1
+                    if self._replies.get_nowait() is not _HURRY:
+                        self._stats.stray_replies += 1
                 except queue.Empty:
                     break
             with self._send_lock:
@@ -317,6 +330,9 @@ class Rig(ABC):
             for attempt in range(self.retries + 1):
                 if self._link_error is not None:
                     raise self._link_error
+                if attempt and self._hurry.is_set():
+                    raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {HURRY_WAIT_S} s "
+                                    "(not sent again: the stop is urgent)")
                 if attempt:
                     self._stats.retries += 1
                     self._event("retry", f"{msg.TYPE.name} seq {seq}: no reply within {self.reply_timeout_s} s")
@@ -333,12 +349,15 @@ class Rig(ABC):
             raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s")
 
     def _await_reply(self, seq: int):
-        deadline = time.monotonic() + self.reply_timeout_s
+        deadline = time.monotonic() + (HURRY_WAIT_S if self._hurry.is_set() else self.reply_timeout_s)
         while (left := deadline - time.monotonic()) > 0:
             try:
                 reply = self._replies.get(timeout=left)
             except queue.Empty:
                 return None
+            if reply is _HURRY:
+                deadline = min(deadline, time.monotonic() + HURRY_WAIT_S)
+                continue
             if reply is _END:
                 raise self._link_error
             if reply.ack_seq == seq:

@@ -58,6 +58,40 @@ def test_signal_stops_the_discs_and_closes_a_complete_file(sig, scene, tmp_path)
     assert "interrupted" in stdout
 
 
+@pytest.mark.parametrize("first, second, after_s", [(signal.SIGTERM, signal.SIGTERM, 0.01),
+                                                     (signal.SIGINT, signal.SIGINT, 0.06),
+                                                     (signal.SIGTERM, signal.SIGINT, 0.15)])
+def test_a_second_signal_keeps_the_session_record(first, second, after_s, scene, tmp_path):
+    """A second signal 10-150 ms after the first (an impatient Ctrl-C) cuts the waits short;
+    the session still records the stream's stop and its outcome, prints its summary, stops the
+    discs and exits with the status of the first signal."""
+    out = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "pty") as mock:
+        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(out)])
+        try:
+            seen = int(acq.wait_for(lambda phase, n: phase == "recording" and n >= 3000)["samples"])
+            acq.proc.send_signal(first)
+            time.sleep(after_s)  # the interval between the two signals: the fault injected
+            acq.proc.send_signal(second)
+            rc, stdout, err = acq.finish()
+        finally:
+            acq.kill()
+        _, summary, _ = mock.stop()
+    assert rc == 128 + first, err
+    assert "Traceback" not in err
+    assert host_stopped_discs(summary), summary["events"][-3:]
+    assert f"interrupted: {signal.Signals(first).name}" in stdout.strip().splitlines()[-1]
+    with LogReader(out) as log:
+        assert log.complete
+        k = kinds(log)
+        assert "stream_stop" in k and k[-1] == "stop"
+        stop = log.events()[-1]
+        assert stop["outcome"] == "interrupted" and signal.Signals(first).name in stop["reason"]
+        assert stop["samples"] == log.n_samples >= seen
+        np.testing.assert_array_equal(log.column("samples/seq"), np.arange(log.n_samples))
+        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3)
+
+
 def test_sigkill_leaves_every_sample_up_to_a_second_before_the_kill(scene, tmp_path, capsys):
     out = tmp_path / "run.h5"
     with rig_mock(scene, tmp_path, "pty", fast=False) as mock:

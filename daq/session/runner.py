@@ -112,6 +112,13 @@ class Session:
         self._last_tick = self._t0
         self._phase = "spin-up"
         self._last_rates: tuple[float, float, float] | None = None
+        stop.on_urgent(self._hurry)
+
+    def _hurry(self) -> None:
+        """A second signal: the rig's waits are cut short (called from the signal watcher)."""
+        rig = self._rig
+        if rig is not None:
+            rig.hurry()
 
     # --- the whole session ----------------------------------------------------------------
     def run(self) -> Outcome:
@@ -129,7 +136,7 @@ class Session:
             check_writable(s.can_log, "--can-log", s.overwrite)
             self._can_log = CanFrameLog(s.can_log, overwrite=s.overwrite)
         try:
-            rig = self._open()
+            rig = self._rig = self._open()
             try:
                 info = rig.identify()
                 self._info = info
@@ -158,7 +165,10 @@ class Session:
                 kwargs["bitrate"] = self.s.bitrate
             if self._can_log is not None:
                 kwargs["frame_listener"] = self._can_log
-        return open_rig(self.s.link, **kwargs)
+        rig = open_rig(self.s.link, **kwargs)
+        if self.stop.urgent.is_set():
+            rig.hurry()
+        return rig
 
     def _run_recording(self, rig: Rig) -> Outcome:
         rec = self._recorder
@@ -290,8 +300,10 @@ class Session:
                     ending = self._control(rig)
                     if ending is not None:
                         self._phase = "stopping"
-                        rig.stop_stream()
-                        rec.event("stream_stop", book.last_t_s, reason=ending[1])
+                        try:
+                            rig.stop_stream()
+                        finally:  # asked for, even if the rig did not acknowledge it
+                            rec.event("stream_stop", book.last_t_s, reason=ending[1])
                 self._tick()
         except LinkError as exc:
             if ending is None:
