@@ -25,6 +25,7 @@ import pytest
 
 from daq.cli import main
 from daq.layout import LogReader
+from daq.session.runner import EXIT_LOSS
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig
 from mock_hw.model import Simulator, load_scene
@@ -230,6 +231,17 @@ def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] 
         assert np.max(np.abs(log.column("samples/disc_rate", 0, n)[mine] - ref.disc_rate_rad_s[index])) <= 1e-4
     assert np.ptp(ref.accel_m_s2[index, 2]) > 1e3 * lsb  # the rows differ: the check has teeth
     return int(mine.sum())
+
+
+def lost_and_said_so(s: Session, *words: str) -> str:
+    """The session lost rows, so it exits EXIT_LOSS (more than the default --max-loss 0) and its
+    last line says what was lost, with `words` (the evidence); returns that line."""
+    assert s.rc == EXIT_LOSS, s.stderr
+    last = s.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"{s.log}: LOSS: "), s.stdout
+    for w in words:
+        assert w in last, last
+    return last
 
 
 def events(log: LogReader, kind: str) -> list[dict]:

@@ -1,6 +1,7 @@
 """The session's recovery logic against a scripted rig double (no link): a watchdog stop before
 the stream, a watchdog stop or a lost link mid-run with and without --reconnect-s, a spin-up
-that fails after a reconnection, reconnection attempts that run out."""
+that fails after a reconnection, reconnection attempts that run out; the rows lost in gaps and
+across reconnections counted, and held against --max-loss."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,6 +12,7 @@ from daq.session import Session, StopRequest
 from daq.session import runner
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionSettings
+from drivers.base import RigEvent
 from drivers.protocol import Fault, State, Status
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
@@ -24,7 +26,9 @@ SPEEDS = (100.0, -100.0, 100.0)
 class FakeRig:
     """Rows at ODR_HZ of device time, `BATCH` per batch, discs at whatever was commanded.
     `plan` says what goes wrong: 'refuse_once' (the first SET_SPEED finds the watchdog tripped),
-    ('watchdog', rows) / ('lost', rows) (after that many rows), ('slow', rate) (discs stuck)."""
+    ('watchdog', rows) / ('lost', rows) (after that many rows), ('slow', rate) (discs stuck),
+    ('overrun', rows) (that many rows skipped after each batch, TX_OVERRUN reported, and the
+    decoder's counters show 3 CRC errors)."""
 
     def __init__(self, plan=None, first_seq: int = 0) -> None:
         self.plan = plan
@@ -36,6 +40,7 @@ class FakeRig:
         self._seq = first_seq
         self._streaming = False
         self._rates = np.zeros(3)
+        self._events: list[RigEvent] = []
 
     def identify(self) -> RigInfo:
         self.identified += 1
@@ -70,14 +75,19 @@ class FakeRig:
             yield SampleBatch(seq / ODR_HZ, z, z.copy(), rate, seq)
             self._seq += BATCH
             sent += BATCH
+            if kind == "overrun":
+                self._seq += limit
+                self._events.append(RigEvent(0.0, "fault", "TX_OVERRUN"))
         yield from ()
 
     def take_events(self) -> list:
-        return []
+        new, self._events = self._events[:1], []
+        return new
 
     @property
     def stats(self):
-        return type("Stats", (), {"link": {}})()
+        link = {"frames_ok": 10, "crc_errors": 3} if self.plan and self.plan[0] == "overrun" else {}
+        return type("Stats", (), {"link": link})()
 
     def close(self) -> None:
         self.closed = True
@@ -156,3 +166,38 @@ def test_spin_up_timeout_before_any_recording_writes_nothing(tmp_path, monkeypat
     with pytest.raises(runner.SpinUpTimeout, match="spin-up timeout"):
         _run(tmp_path, monkeypatch, [FakeRig(("slow", 50.0))], spin_up_timeout_s=0.2)
     assert not (tmp_path / "run.h5").exists()
+
+
+@pytest.mark.parametrize("max_loss, status", [(0.0, runner.EXIT_LOSS), (0.1, runner.EXIT_LOSS), (0.2, 0)])
+def test_rows_lost_across_a_reconnection_are_counted_and_held_against_max_loss(max_loss, status, tmp_path,
+                                                                               monkeypatch):
+    """600 rows, a lost link, and the same boot of the rig streams again from seq 800: 200 rows
+    (16 % of the rows) are lost across the reconnection, in the summary, the stop event and a gap."""
+    rigs = [FakeRig(("lost", 600)), FakeRig(first_seq=800)]
+    outcome, out, _ = _run(tmp_path, monkeypatch, rigs, reconnect_s=5.0, max_loss=max_loss)
+    assert outcome.status == "completed" and outcome.exit_code == status
+    assert outcome.lost_rows == 200 and outcome.gaps == 1 and "1 gaps (200 samples lost)" in outcome.summary()
+    with LogReader(out) as log:
+        stored = log.n_samples
+        ev = log.events()
+        (gap,) = [e for e in ev if e["kind"] == "gap"]
+        assert gap["across_reconnect"] and gap["from_seq"] == 600 and gap["missing"] == 200 and gap["segment"] == 1
+        stop = ev[-1]
+        assert stop["lost_rows"] == stop["lost_across_reconnects"] == 200 and stop["lost_in_gaps"] == 0
+        assert stop["loss_fraction"] == pytest.approx(200 / (stored + 200)) and stop["exit_status"] == status
+    line = outcome.loss_line()
+    if status:
+        assert "LOSS: 200 of" in line and "200 across 1 reconnection" in line and f"--max-loss {max_loss:g}" in line
+    else:
+        assert line is None
+
+
+def test_rows_lost_in_gaps_say_why_they_were_lost(tmp_path, monkeypatch):
+    outcome, out, _ = _run(tmp_path, monkeypatch, [FakeRig(("overrun", 5))], duration_s=0.5)
+    assert outcome.status == "completed" and outcome.exit_code == runner.EXIT_LOSS
+    assert outcome.gaps > 5 and outcome.lost_rows == 5 * outcome.gaps
+    line = outcome.loss_line()
+    assert f"{outcome.lost_rows} in {outcome.gaps} gaps" in line
+    assert "TX_OVERRUN" in line and "crc_errors 3" in line
+    with LogReader(out) as log:
+        assert log.events()[-1]["lost_in_gaps"] == outcome.lost_rows

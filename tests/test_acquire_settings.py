@@ -29,7 +29,7 @@ def _file(tmp_path, table: dict):
 FULL = {"port": "socket://localhost:5000", "speeds": [100.0, -90.0, 95.5], "duration": 12.5,
         "output": "run.h5", "method": ["quarter-turn", "kalman"], "param": {"window_turns": 4},
         "overwrite": True, "reversal_period": 3.0, "tolerance": 0.05, "spin_up_timeout": 9.0,
-        "reconnect_s": 20.0, "progress": True, "quiet": False, "plot": False, "cal": "cal.toml"}
+        "reconnect_s": 20.0, "max_loss": 0.01, "progress": True, "quiet": False, "plot": False, "cal": "cal.toml"}
 
 
 def test_every_option_can_come_from_a_session_file(tmp_path):
@@ -39,7 +39,7 @@ def test_every_option_can_come_from_a_session_file(tmp_path):
     assert s.duration_s == 12.5 and str(s.output) == "run.h5" and s.methods == ("quarter-turn", "kalman")
     assert s.estimator_params == {"window_turns": "4"} and s.overwrite and s.reversal_period_s == 3.0
     assert s.tolerance == 0.05 and s.spin_up_timeout_s == 9.0 and s.reconnect_s == 20.0 and s.progress
-    assert str(s.calibration) == "cal.toml"
+    assert str(s.calibration) == "cal.toml" and s.max_loss == 0.01
     assert s.session == {**FULL, "param": {"window_turns": "4"}}
     can = load_settings(_parse(["--config", str(_file(tmp_path, {
         "can": "slcan:/dev/ttyACM0", "bitrate": 500000, "speed": -50, "duration": 1, "output": "x.h5",
@@ -66,6 +66,7 @@ def test_command_line_overrides_the_file(tmp_path):
     ({**FULL, "speed": 3}, ["'speed' and 'speeds'"]),
     ({**FULL, "overwrite": "yes"}, ["key 'overwrite'", "true or false"]),
     ({**FULL, "tolerance": 1.5}, ["key 'tolerance'"]),
+    ({**FULL, "max_loss": 1.5}, ["key 'max_loss'", "fraction"]),
     ({**FULL, "can": "nocolon"}, ["key 'can'", "INTERFACE:CHANNEL"]),
     ({k: v for k, v in FULL.items() if k != "duration"}, ["missing --duration", "'duration' in"]),
     ({**FULL, "bitrate": 500000}, ["key 'bitrate'", "CAN link"]),
@@ -143,8 +144,10 @@ def test_gaps_reboots_and_recorded_time():
     assert book.recorded_s == pytest.approx(1.5 + 0.29)
     book.new_stream()  # a reconnection: the rows go on, spin-up again
     assert book.segment == 2 and not book.at_speed and book.recorded_s == pytest.approx(1.79)
-    f = book.observe(rows(400, 20, t0=4.0), (100,) * 3)
-    assert [x.kind for x in f] == ["at_speed"] and book.recorded_s == pytest.approx(1.79 + 0.19)
+    f = book.observe(rows(400, 20, t0=4.0), (100,) * 3)  # seq 30..399 lost while the link was down
+    assert [x.kind for x in f] == ["gap", "at_speed"] and book.recorded_s == pytest.approx(1.79 + 0.19)
+    assert f[0].detail == {"from_seq": 30, "missing": 370, "after_t_s": 0.29, "segment": 2, "across_reconnect": True}
+    assert book.gaps == 2 and book.lost_rows == 7 + 370 and book.reconnect_lost_rows == 370
     assert book.rows == 50 + 100 + 43 + 30 + 20
 
 

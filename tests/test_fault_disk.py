@@ -52,7 +52,7 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
             mock.proc.kill()
     assert acq.returncode == 1, acq.stderr
     assert acq.stderr == ""  # no traceback, no HDF5 error stack
-    (line,) = acq.stdout.strip().splitlines()
+    line, loss = acq.stdout.strip().splitlines()
     assert "disk_full" in line and "no room left for the log" in line and str(out) in line
     written = int(re.search(r"writing stopped after (\d+) samples", line)[1])
     assert host_stopped_discs(summary), summary["events"][-3:]
@@ -67,6 +67,7 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
         assert stop["outcome"] == "disk_full" and stop["samples"] == n
         assert n + stop["rows_not_written"] <= summary["rows_sent"]
         not_written = stop["rows_not_written"]
+        assert stop["lost_rows"] == not_written and f"{not_written} not written (no room" in loss
     size = out.stat().st_size
     report(Outcome(
         fault=f"disk full (file size limit {LIMIT_BYTES >> 20} MiB)", link="serial (pty)", order=60,

@@ -7,7 +7,8 @@ rows for the same scene and seed and against the emulator's own count of what it
   Simulator's), every row of a corrupted frame is missing, the decoder counted the rejects,
   the missing rows between the first and last stored one are `gap` events;
 - dropped frames: the rows lost are exactly the rows of the dropped frames, as gap events;
-- duplicated frames: every repeat is removed (by sequence number) and counted."""
+- duplicated frames: every repeat is removed (by sequence number) and counted;
+- a session that lost rows exits 3 and its last line counts them, with the decoder's evidence."""
 from __future__ import annotations
 
 import math
@@ -17,8 +18,8 @@ import pytest
 
 from daq.layout import LogReader
 from fault_support import (SERIAL_ODR_HZ, Outcome, can_scene, can_session, check_rows,  # noqa: F401 (fixtures)
-                           decoder_counts, duplicate_rows, events, gap_rows, max_gap_s, report, serial_scene,
-                           serial_session)
+                           decoder_counts, duplicate_rows, events, gap_rows, lost_and_said_so, max_gap_s, report,
+                           serial_scene, serial_session)
 from mock_hw.faults import FaultConfig
 
 pytestmark = pytest.mark.timeout(180)
@@ -39,9 +40,11 @@ def account(seq: np.ndarray, log: LogReader) -> tuple[int, int]:
     return int(seq[0]), inside
 
 
-def completed(s) -> None:
-    assert s.rc == 0, s.stderr
+def completed_with_loss(s, *words: str) -> str:
+    """The duration was recorded, the discs stopped, and the loss reported (exit 3, last line)."""
     assert s.summary["discs_stopped"]
+    assert s.stdout.strip().splitlines()[0].endswith("completed: " + f"{float(words[0]):g} s recorded"), s.stdout
+    return lost_and_said_so(s, *words[1:])
 
 
 # --- bit errors ---------------------------------------------------------------------------------
@@ -58,7 +61,7 @@ is reproducible per seed, docs/mock.md): the handshake is not what these cases m
 def test_serial_bit_errors_reject_every_damaged_frame(serial_scene, tmp_path, ber, duration_s, batch_ms, seed):
     s = serial_session(serial_scene, tmp_path, ["--bit-error-rate", str(ber), "--fault-seed", str(seed),
                                                 "--batch-ms", str(batch_ms)], ["--duration", str(duration_s)])
-    completed(s)
+    verdict = completed_with_loss(s, duration_s, "gaps (the decoder dropped", "crc_errors")
     inj = s.summary["injected"]
     rows_per_frame = math.ceil(SERIAL_ODR_HZ * batch_ms / 1000)
     with LogReader(s.log) as log:
@@ -77,13 +80,14 @@ def test_serial_bit_errors_reject_every_damaged_frame(serial_scene, tmp_path, be
         assert set(rejects) <= {"crc_errors", "cobs_errors", "short_frames", "oversize_frames"}
         stop = events(log, "stop")[-1]
         assert stop["gaps"] == len(events(log, "gap")) and stop["lost_rows"] == inside
+        assert f"LOSS: {inside} of {n + inside} rows lost" in verdict
         longest_gap_s = max_gap_s(log)
     report(Outcome(
         fault=f"bit errors {ber:g}/byte", link="serial (pty)", order=10 + int(ber > 1e-4),
         injected=f"{inj['frames_corrupted']} frames corrupted ({inj['bits_flipped']} bits flipped; "
                  f"{inj['by_class']['stream']['frames_corrupted']} of them SAMPLES)",
         detected=f"{rejected} frames rejected ({', '.join(f'{k} {v}' for k, v in sorted(rejects.items()))}); "
-                 f"{stop['gaps']} gap events; 0 damaged rows stored",
+                 f"{stop['gaps']} gap events; 0 damaged rows stored; exit 3 (rows lost)",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=lost,
         recovery=f"next good frame (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside, "lost_after_last": trail}))
@@ -99,7 +103,7 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
     belonged to is incomplete, dropped by the decoder and recorded as a gap."""
     s = can_session(can_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=seed),
                     ["--duration", str(duration_s)], f"fault-ber-{ber:g}")
-    completed(s)
+    completed_with_loss(s, duration_s, "gaps (the decoder dropped", "incomplete_rows")
     inj = s.summary["injected"]
     with LogReader(s.log) as log:
         n = check_rows(log, can_scene, can=True)
@@ -117,7 +121,7 @@ def test_can_bit_errors_lose_exactly_the_rows_hit(can_scene, tmp_path, ber, dura
         fault=f"bit errors {ber:g}/byte", link="CAN (virtual)", order=12 + int(ber > 1e-4),
         injected=f"{inj['frames_corrupted']} CAN frames corrupted, lost on the bus ({corrupted_rows} row frames)",
         detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped; {stop['gaps']} gap events "
-                 f"({inside} rows); 0 damaged rows stored",
+                 f"({inside} rows); 0 damaged rows stored; exit 3 (rows lost)",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside,
@@ -131,7 +135,7 @@ DROP_RATE, DUPLICATE_RATE = 0.01, 0.01
 def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path):
     s = serial_session(serial_scene, tmp_path, ["--drop-rate", str(DROP_RATE), "--duplicate-rate", str(DUPLICATE_RATE),
                                                 "--fault-seed", "7", "--batch-ms", "10"], ["--duration", "10"])
-    completed(s)
+    verdict = completed_with_loss(s, 10, "gaps")
     inj = s.summary["injected"]
     assert inj["by_class"]["stream"]["frames_dropped"] > 3 and inj["by_class"]["stream"]["frames_duplicated"] > 3
     with LogReader(s.log) as log:
@@ -142,13 +146,14 @@ def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path
         assert s.summary["rows_sent"] - n == lead + inside + trail == inj["sample_rows_dropped"]
         assert duplicate_rows(log) == inj["sample_rows_duplicated"]  # every repeat removed, counted
         assert decoder_counts(log) == {}  # nothing was damaged
+        assert "decoder" not in verdict  # a dropped frame leaves no trace but the gap
         stop = events(log, "stop")[-1]
         longest_gap_s, removed = max_gap_s(log), duplicate_rows(log)
     report(Outcome(
         fault=f"dropped + duplicated frames ({DROP_RATE:g} + {DUPLICATE_RATE:g}/frame)", link="serial (pty)", order=20,
         injected=f"{inj['frames_dropped']} frames dropped ({inj['sample_rows_dropped']} rows), "
                  f"{inj['frames_duplicated']} duplicated ({inj['sample_rows_duplicated']} rows)",
-        detected=f"{stop['gaps']} gap events ({inside} rows); {removed} repeated rows removed",
+        detected=f"{stop['gaps']} gap events ({inside} rows); {removed} repeated rows removed; exit 3 (rows lost)",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"next frame (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside, "lost_after_last": trail}))
@@ -157,7 +162,7 @@ def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path
 def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
     s = can_session(can_scene, tmp_path, FaultConfig(drop_rate=DROP_RATE / 4, duplicate_rate=DUPLICATE_RATE / 4, seed=3),
                     ["--duration", "3"], "fault-dropdup")
-    completed(s)
+    completed_with_loss(s, 3, "gaps (the decoder dropped", "incomplete_rows")
     inj = s.summary["injected"]
     stream = inj["by_class"]["stream"]
     assert stream["frames_dropped"] > 3 and stream["frames_duplicated"] > 3
@@ -176,7 +181,7 @@ def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
         injected=f"{inj['frames_dropped']} CAN frames dropped ({stream['frames_dropped']} row frames), "
                  f"{inj['frames_duplicated']} duplicated ({stream['frames_duplicated']} row frames)",
         detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped, {stop['gaps']} gap events ({inside} rows); "
-                 f"{counts.get('duplicate_frames', 0)} repeated frames removed",
+                 f"{counts.get('duplicate_frames', 0)} repeated frames removed; exit 3 (rows lost)",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",
         extra={"wall_s": s.wall_s, "lost_before_first": lead, "lost_in_gaps": inside}))

@@ -52,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             outcome = Session(settings, display=display, stop=stop).run()
     print(outcome.summary())
+    if (loss := outcome.loss_line()) is not None:
+        print(loss)
     return outcome.exit_code
 
 

@@ -1,6 +1,7 @@
 """Bookkeeping of the rows a session records: segments (a reboot restarts the rig's sequence and
-clock; a reconnect starts a new stream), gaps in the sequence, when every disc is at speed, and
-how much device time has been recorded at speed. Pure: rows in, findings out."""
+clock; a reconnect starts a new stream), gaps in the sequence (within a stream, and across a
+reconnection to the same boot), when every disc is at speed, and how much device time has been
+recorded at speed. Pure: rows in, findings out."""
 from __future__ import annotations
 
 import math
@@ -41,6 +42,10 @@ class StreamBook:
         self.segment = 0
         self.gaps = 0
         self.lost_rows = 0
+        """Rows missing from the rig's sequence: in gaps, and across reconnections."""
+        self.reconnect_gaps = 0
+        self.reconnect_lost_rows = 0
+        """The part of `gaps` and `lost_rows` across reconnections."""
         self.rows = 0
         self.at_speed = False
         self._next_seq: int | None = None
@@ -75,7 +80,8 @@ class StreamBook:
     def new_stream(self) -> None:
         """A new stream after a reconnect: a new segment that spins up again. If its first row
         shows the rig's counters went back meanwhile, that is a 'reboot' finding too (with
-        `during_link_loss`: the segment is new already)."""
+        `during_link_loss`: the segment is new already); if they went on past the next row, the
+        rows between are a 'gap' finding (`across_reconnect`)."""
         if self._next_seq is not None:
             self._before_link_loss = (self._next_seq - 1, self._last_t_s)
         self._close_segment()
@@ -103,6 +109,14 @@ class StreamBook:
             if first_seq <= last_seq or first_t < last_t:
                 out.append(Finding("reboot", first_t, {"segment": self.segment, "last_seq": last_seq,
                                                        "first_seq": first_seq, "during_link_loss": True}))
+            elif first_seq > last_seq + 1:
+                missing = first_seq - last_seq - 1
+                self.gaps += 1
+                self.lost_rows += missing
+                self.reconnect_gaps += 1
+                self.reconnect_lost_rows += missing
+                out.append(Finding("gap", first_t, {"from_seq": last_seq + 1, "missing": missing, "after_t_s": last_t,
+                                                    "segment": self.segment, "across_reconnect": True}))
         if self._next_seq is not None:
             if first_seq < self._next_seq or first_t < self._last_t_s:
                 previous = self._next_seq - 1

@@ -47,6 +47,13 @@ def _fraction(v: Any) -> float:
     return x
 
 
+def _share(v: Any) -> float:
+    x = _number(v)
+    if not 0 <= x <= 1:
+        raise ValueError(f"must be a fraction from 0 to 1, got {v!r}")
+    return x
+
+
 def _text(v: Any) -> str:
     if not isinstance(v, str) or not v.strip():
         raise ValueError(f"expected a non-empty string, got {v!r}")
@@ -147,6 +154,9 @@ OPTIONS: tuple[Option, ...] = (
            "give up if the discs are not at speed after S seconds (default 30)", "S"),
     Option("reconnect_s", ("--reconnect-s",), _non_negative,
            "after a lost link, try to reconnect for up to S seconds (default 0: end the run)", "S"),
+    Option("max_loss", ("--max-loss",), _share,
+           "a session that loses more than this fraction of its rows (gaps, reconnections) exits with "
+           "status 3 (default 0: any loss)", "FRACTION"),
     Option("progress", ("--progress",), _bool, "status line even when stderr is not a terminal "
            "(one line per update)", kind="flag"),
     Option("quiet", ("--quiet",), _bool, "no status line", kind="flag"),
@@ -245,6 +255,8 @@ class SessionSettings:
     tolerance: float = 0.02
     spin_up_timeout_s: float = 30.0
     reconnect_s: float = 0.0
+    max_loss: float = 0.0
+    """The share of rows a session may lose and still exit 0."""
     progress: bool = False
     quiet: bool = False
     plot: bool = False
@@ -301,6 +313,7 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
         tolerance=merged.get("tolerance", 0.02),
         spin_up_timeout_s=merged.get("spin_up_timeout", 30.0),
         reconnect_s=merged.get("reconnect_s", 0.0),
+        max_loss=merged.get("max_loss", 0.0),
         progress=merged.get("progress", False),
         quiet=merged.get("quiet", False),
         plot=merged.get("plot", False),

@@ -22,6 +22,7 @@ from .book import StreamBook
 from .canlog import CanFrameLog
 from .display import Status, StatusDisplay, format_estimate
 from .live_estimates import warm_up
+from .loss import NOT_LOSSES, Loss
 from .options import SessionError, SessionSettings
 from .recorder import Recorder
 from .signals import StopRequest
@@ -33,7 +34,9 @@ RECONNECT_MAX_DELAY_S = 2.0
 SESSION_EVENT_KINDS = {"gap", "reboot", "link_lost"}
 """Driver event kinds the session derives itself (from the rows, or from the exception)."""
 
-EXIT_COMPLETED, EXIT_ENDED_EARLY = 0, 1
+EXIT_COMPLETED, EXIT_ENDED_EARLY, EXIT_LOSS = 0, 1, 3
+"""The exit statuses of a session that ran (docs/acquisition.md, "Exit statuses"); a user
+mistake is 2 (the `rig` command), a signal 128 + its number."""
 
 
 class SpinUpTimeout(UserError):
@@ -60,10 +63,18 @@ class Outcome:
     gaps: int
     lost_rows: int
     path: Path
+    loss: Loss | None = None
+    max_loss: float = 0.0
 
     def summary(self) -> str:
         return (f"{self.path}: {self.samples} samples, {self.recorded_s:.2f} s at speed, {self.gaps} gaps "
                 f"({self.lost_rows} samples lost); {self.status}: {self.reason}")
+
+    def loss_line(self) -> str | None:
+        """What was lost and why, if more than --max-loss was."""
+        if self.loss is None or not self.loss.exceeds(self.max_loss):
+            return None
+        return self.loss.line(self.path, self.max_loss)
 
 
 def check_writable(path: Path, option: str, overwrite: bool) -> None:
@@ -112,6 +123,9 @@ class Session:
         self._last_tick = self._t0
         self._phase = "spin-up"
         self._last_rates: tuple[float, float, float] | None = None
+        self._decoder_drops: dict[str, int] = {}
+        """Frames dropped by the decoders of every link of the session, by counter."""
+        self._overrun_reported = False
         stop.on_urgent(self._hurry)
 
     def _hurry(self) -> None:
@@ -193,10 +207,15 @@ class Session:
         self._close_rig()
         self._phase = status
         self.display.close(self._status())
-        outcome = Outcome(status, reason, self._exit_code(status), rec.n_samples, self.book.recorded_s,
-                          self.book.gaps, self.book.lost_rows, self.s.output)
+        book = self.book
+        loss = Loss(rec.n_samples, book.gaps - book.reconnect_gaps, book.lost_rows - book.reconnect_lost_rows,
+                    book.reconnect_gaps, book.reconnect_lost_rows, rec.rows_not_written if rec.failure else 0,
+                    dict(self._decoder_drops), self._overrun_reported)
+        outcome = Outcome(status, reason, self._exit_code(status, loss), rec.n_samples, book.recorded_s,
+                          book.gaps, loss.lost_rows, self.s.output, loss, self.s.max_loss)
         detail = {"outcome": status, "reason": reason, "samples": outcome.samples,
-                  "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows}
+                  "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows,
+                  **loss.detail(), "max_loss": self.s.max_loss, "exit_status": outcome.exit_code}
         if rec.failure is not None:
             detail["rows_not_written"] = rec.rows_not_written
         if self._can_log is not None:
@@ -207,12 +226,12 @@ class Session:
         rec.close()
         return outcome
 
-    def _exit_code(self, status: str) -> int:
-        if status == "completed":
-            return EXIT_COMPLETED
+    def _exit_code(self, status: str, loss: Loss) -> int:
         if status == "interrupted":
             return 128 + (self.stop.signal_number or 2)
-        return EXIT_ENDED_EARLY
+        if status != "completed":
+            return EXIT_ENDED_EARLY
+        return EXIT_LOSS if loss.exceeds(self.s.max_loss) else EXIT_COMPLETED
 
     def _close_rig(self) -> None:
         """Discs to 0 and stream off (the driver's close), then its last events into the log."""
@@ -224,6 +243,9 @@ class Session:
             rig.close()
         finally:
             self._forward_driver_events(rig)
+            for k, v in rig.stats.link.items():
+                if k not in NOT_LOSSES:
+                    self._decoder_drops[k] = self._decoder_drops.get(k, 0) + int(v)
 
     # --- streams and reconnection ---------------------------------------------------------
     def _record_with_reconnects(self) -> tuple[str, str]:
@@ -379,6 +401,8 @@ class Session:
             if e.kind in SESSION_EVENT_KINDS:
                 continue
             kind = "watchdog" if e.kind == "fault" and "WATCHDOG" in e.detail else e.kind
+            if kind == "fault" and "TX_OVERRUN" in e.detail:
+                self._overrun_reported = True
             self._recorder.event(kind, math.nan, e.host_time_s, message=e.detail, source="driver")
             if kind in ("fault", "watchdog"):
                 self.display.message(f"rig fault: {e.detail}")
