@@ -56,6 +56,15 @@ class AcquireProcess:
                 return m
         raise AssertionError(f"rig acquire ended first: {''.join(self.lines[-5:])}")
 
+    def wait_for_line(self, pattern: str) -> re.Match:
+        """Reads stderr until a line matches `pattern` (re.search): a message such as
+        'reconnected after 0.3 s'."""
+        for line in self.proc.stderr:
+            self.lines.append(line)
+            if m := re.search(pattern, line):
+                return m
+        raise AssertionError(f"rig acquire ended before {pattern!r}: {''.join(self.lines[-5:])}")
+
     def finish(self, timeout_s: float = 30.0) -> tuple[int, str, str]:
         out, err = self.proc.communicate(timeout=timeout_s)
         return self.proc.returncode, out, "".join(self.lines) + err
