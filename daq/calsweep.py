@@ -22,10 +22,12 @@ SETTLE_TIMEOUT_S = 30.0
 def record_sweep(rig, rates_rad_s: list[float], dwell_s: float, *,
                  on_batch: Callable[[SampleBatch], None] = lambda b: None,
                  on_command: Callable[[float, tuple[float, float, float]], None] = lambda t, r: None,
+                 on_step: Callable[[int, int, float], None] = lambda i, n, rate: None,
                  settle_timeout_s: float = SETTLE_TIMEOUT_S) -> SampleBatch:
     """Run the sweep (all three discs at each rate in turn) and return every row streamed from the
     first command on. `on_batch` sees each batch as it arrives; `on_command(t_s, rates)` each
-    speed command (device time of the last row seen before it, NaN before any)."""
+    speed command (device time of the last row seen before it, NaN before any); `on_step(i, n,
+    rate)` the start of each of the n steps (progress)."""
     kept: list[SampleBatch] = []
     last_t = float("nan")
     first = (rates_rad_s[0],) * 3
@@ -35,6 +37,7 @@ def record_sweep(rig, rates_rad_s: list[float], dwell_s: float, *,
     stream = rig.batches()
     try:
         for i, rate in enumerate(rates_rad_s):
+            on_step(i, len(rates_rad_s), rate)
             target = (rate,) * 3
             if i:
                 rig.set_speeds(target)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
 import sys
 
 from rigcore.errors import UserError
@@ -21,8 +23,18 @@ SUBCOMMANDS = {
 """Subcommand name -> module; the module is imported only to build the parser."""
 
 
+NEGATIVE_NUMBER = re.compile(r"^-\.?\d")
+"""An argument that starts like a negative number is a value, not an option: `--speed -1e9`,
+`--speeds -100,100,100` (argparse before Python 3.13 takes only `-5` and `-.5` as numbers)."""
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits with status 2 and a one-line message (argparse's own convention)."""
+    """argparse that exits with status 2 and a one-line message (argparse's own convention), and
+    reads negative numbers of any form as values."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -55,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"rig {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `rig inspect run.h5 | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import numpy as np
 
 from rigcore.batch import SampleBatch
 from rigcore.errors import LogFormatError, StorageFull, UserError
+from rigcore.paths import check_input_file
 from rigcore.riginfo import RigInfo
 
 FORMAT_NAME = "rig-log"
@@ -452,8 +453,7 @@ class LogReader:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        if not self.path.is_file():
-            raise LogFormatError(f"{self.path}: no such file")
+        check_input_file(self.path, LogFormatError)
         try:
             self._file = h5py.File(self.path, "r")
         except (OSError, RuntimeError) as exc:
@@ -477,7 +477,7 @@ class LogReader:
     def _validate(self) -> None:
         f = self._file
         if _get_text(f.attrs, "format") != FORMAT_NAME:
-            raise LogFormatError(f"{self.path}: not a rig log (attribute 'format' is {f.attrs.get('format')!r})")
+            raise LogFormatError(f"{self.path}: not a rig log (attribute 'format' is {_get_text(f.attrs, 'format')!r})")
         version = int(f.attrs.get("format_version", -1))
         if version != FORMAT_VERSION:
             raise LogFormatError(f"{self.path}: format_version {version} is not supported (this is {FORMAT_VERSION})")
@@ -670,14 +670,13 @@ class EstimatesWriter(_ClosesOnExit):
 def _open_estimates_file(path: str | os.PathLike) -> h5py.File:
     """A reprocessing output (format rig-estimates), open for reading; LogFormatError if not one."""
     path = Path(path)
-    if not path.is_file():
-        raise LogFormatError(f"{path}: no such file")
+    check_input_file(path, LogFormatError)
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise LogFormatError(f"{path}: not a readable HDF5 file ({_h5_reason(exc)})") from None
     if _get_text(f.attrs, "format") != ESTIMATES_FORMAT_NAME:
-        found = f.attrs.get("format")
+        found = _get_text(f.attrs, "format")
         f.close()
         raise LogFormatError(f"{path}: not an estimates file (attribute 'format' is {found!r})")
     return f
@@ -693,6 +692,22 @@ def read_estimates(path: str | os.PathLike, method: str) -> dict[str, np.ndarray
         g = f[key]
         n = min(g[c].shape[0] for c in _ESTIMATE_COLUMNS)
         return {c: g[c][:n] for c in _ESTIMATE_COLUMNS}
+
+
+def read_estimates_attrs(path: str | os.PathLike) -> dict[str, Any]:
+    """The root attributes of a reprocessing output: JSON ones decoded, the rest as written."""
+    with _open_estimates_file(path) as f:
+        out = {}
+        for key, value in f.attrs.items():
+            text = _get_text(f.attrs, key)
+            if text is None:
+                out[key] = value.item() if isinstance(value, np.generic) else value
+                continue
+            try:
+                out[key] = json.loads(text)
+            except json.JSONDecodeError:
+                out[key] = text  # format, software_version: plain text
+        return out
 
 
 def estimate_methods_in(path: str | os.PathLike) -> list[str]:

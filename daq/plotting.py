@@ -20,6 +20,8 @@ from rigcore.errors import UserError
 MAX_POINTS = 4000
 """Longer series are drawn as per-bin min/max envelopes (readings) or bin means (the rest)."""
 COLOURS = ("tab:red", "tab:green", "tab:blue")
+FILE_BACKENDS = ("agg", "cairo", "pdf", "pgf", "ps", "svg", "template")
+"""matplotlib backends that draw into files only: with one of them a window cannot be shown."""
 MARKED_EVENTS = {"gap": "tab:orange", "reboot": "tab:purple", "link_lost": "black", "reconnect": "tab:gray",
                  "at_speed": "tab:olive"}
 
@@ -77,6 +79,7 @@ def _truth(log: LogReader, truth_path: Path | None) -> tuple[np.ndarray, np.ndar
     with LogReader(truth_path) as sim:
         if not sim.has_truth:
             raise UserError(f"--truth {truth_path}: has no /truth (only simulated logs carry it)")
+        _check_same_scene(log, sim)
         n = log.n_samples
         seq = log.column("samples/seq", 0, n)[log.segments() == 0]
         t = log.column("samples/t", 0, n)[log.segments() == 0]
@@ -86,6 +89,19 @@ def _truth(log: LogReader, truth_path: Path | None) -> tuple[np.ndarray, np.ndar
             return None
         _, accel, omega = sim.truth(int(seq[0]), int(seq[-1]) + 1)
         return t, accel[seq - seq[0]], omega[seq - seq[0]]
+
+
+def _check_same_scene(log: LogReader, sim: LogReader) -> None:
+    """A truth is this log's only if it comes from the same scene and seed: the emulator reports
+    its scene's identity in its INFO (the log's `rig` attribute), and `rig sim` logs carry it too."""
+    ids = [(r.rig_info.extra.get("scene_id") if r.rig_info else None) for r in (log, sim)]
+    if None in ids:
+        which = sim.path if ids[1] is None else log.path
+        raise UserError(f"--truth {sim.path}: cannot tell whether it is the scene of {log.path}: {which} "
+                        "carries no scene identity (it was not simulated or emulated here)")
+    if ids[0] != ids[1]:
+        raise UserError(f"--truth {sim.path}: another scene or seed than {log.path} recorded "
+                        f"(scene identity {ids[1]}, not {ids[0]}): its truth is not this run's")
 
 
 def _estimates(log: LogReader, estimates_path: Path | None) -> dict[str, dict[str, np.ndarray]]:
@@ -198,6 +214,9 @@ class LivePlot:
             ax.legend(loc="upper right", fontsize=7, ncols=3)
         self.axes[-1].set_xlabel("device time (s)")
         self._method = methods[0] if methods else None
+        self.backend = plt.get_backend()
+        self.headless = self.backend.lower() in FILE_BACKENDS
+        """No window can be shown (no display, or MPLBACKEND names a file backend)."""
         if interactive:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # a non-interactive backend cannot show

@@ -111,6 +111,8 @@ class Rig(ABC):
         self._fault_flags_seen = 0
         """Fault flags already reported as events since the last INFO (HELLO clears the rig's)."""
         self._hello_answered = False
+        self._heard = False
+        """Any frame came from the rig on this link."""
         self.events: list[RigEvent] = []
         self._events_taken = 0
         self._stats = RigStats()
@@ -178,7 +180,10 @@ class Rig(ABC):
                 if self._link_error is not None:
                     break
                 try:
-                    self._command(msg, Ack)
+                    if self._heard:
+                        self._command(msg, Ack)
+                    else:  # a rig that never answered is told once, not waited for
+                        self._transmit(msg)
                 except (LinkError, RigRefused) as exc:
                     self._event("close_failed", f"{type(msg).__name__}: {exc}")
         finally:
@@ -327,6 +332,7 @@ class Rig(ABC):
                     break
             with self._send_lock:
                 seq = self._next_seq()
+            started = time.monotonic()
             for attempt in range(self.retries + 1):
                 if self._link_error is not None:
                     raise self._link_error
@@ -346,7 +352,9 @@ class Rig(ABC):
                 if not isinstance(reply, reply_type):
                     raise LinkError(f"{self.name}: {msg.TYPE.name} answered with {reply.TYPE.name}")
                 return reply
-            raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s")
+            raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s, sent "
+                            f"{self.retries + 1} time{'s' if self.retries else ''} ({time.monotonic() - started:.1f} s "
+                            "in all): is the rig connected, powered and on this port?")
 
     def _await_reply(self, seq: int):
         deadline = time.monotonic() + (HURRY_WAIT_S if self._hurry.is_set() else self.reply_timeout_s)
@@ -395,6 +403,8 @@ class Rig(ABC):
                     self._batches.put(_END)
                 return
             self._check_link_counters()
+            if frames:
+                self._heard = True
             for msg in coalesce([f.msg for f in frames]):
                 self._dispatch(msg)
 

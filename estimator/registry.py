@@ -1,6 +1,7 @@
 """The methods by name: `make_estimator`, their names, and their parameters for help texts."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from rigcore.riginfo import RigInfo
@@ -60,4 +61,18 @@ def _entry(name: str):
 def make_estimator(name: str, rig: RigInfo, **params) -> Estimator:
     """A new estimator `name` for a rig; parameters as typed values or strings (from a command line)."""
     cls, pcls, _ = _entry(name)
-    return cls(rig, build_params(name, pcls, params))
+    p = build_params(name, pcls, params)
+    _check_output_rate(name, rig, getattr(p, "rate_hz", None))
+    return cls(rig, p)
+
+
+def _check_output_rate(name: str, rig: RigInfo, rate_hz: float | None) -> None:
+    """More estimates per second than samples would repeat each estimate (and a rate of 1e12
+    would try to allocate terabytes): at most the rig's sample rate (quarter-turn sampling:
+    four samples per turn of the reference disc at its fastest)."""
+    if rate_hz is None:
+        return
+    limit = rig.odr_hz if rig.odr_hz > 0 else 4.0 * rig.max_rate_rad_s / (2.0 * math.pi)
+    if rate_hz > limit:
+        raise EstimatorParamError(f"estimator {name!r}: parameter rate_hz={rate_hz:g}: more estimates than "
+                                  f"samples: must be <= the rig's {limit:g} samples/s")

@@ -139,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
     config = EmulatorConfig(realtime=not args.fast, batch_s=args.batch_ms / 1000.0,
                             faults=_faults(scene_faults, args))
     kind = "tcp" if args.tcp is not None else args.transport
-    if args.fault_log is not None and not args.fault_log.parent.is_dir():
-        raise UserError(f"--fault-log: folder {args.fault_log.parent} does not exist")
+    if args.fault_log is not None:
+        check_fault_log(args.fault_log)
     if args.link is not None and kind == "tcp":
         raise UserError("--link applies to --pty and --slcan-pty, not --tcp")
     link = PtyLink(args.link) if args.link is not None else None
@@ -159,10 +159,23 @@ def run(args: argparse.Namespace) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
         summary = emulator.summary()
-        if args.fault_log is not None:
-            args.fault_log.write_text(json.dumps(summary, indent=1) + "\n")
         print(_summary_line(summary), file=sys.stderr, flush=True)
+        if args.fault_log is not None:
+            try:
+                args.fault_log.write_text(json.dumps(summary, indent=1) + "\n")
+            except OSError as exc:
+                raise UserError(f"--fault-log {args.fault_log}: cannot write ({exc.strerror or exc})") from None
     return 0
+
+
+def check_fault_log(path: Path) -> None:
+    """Refuse a --fault-log path that cannot be a file before serving (it is written at the end)."""
+    if path.is_dir():
+        raise UserError(f"--fault-log {path}: is a directory")
+    if not path.parent.is_dir():
+        raise UserError(f"--fault-log {path}: folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise UserError(f"--fault-log {path}: cannot write in folder {path.parent}")
 
 
 def _summary_line(s: dict) -> str:
@@ -170,4 +183,17 @@ def _summary_line(s: dict) -> str:
     counts = ", ".join(f"{k}={inj[k]}" for k in ("frames_dropped", "frames_duplicated", "frames_corrupted",
                                                   "bits_flipped", "stalls", "reboots", "disconnects"))
     return (f"rig mock: {s['rows_sent']} rows sent to {s['clients']} client(s), {s['rows_overrun']} overrun; "
-            f"injected {counts}; final state {s['state']}, discs {'stopped' if s['discs_stopped'] else 'spinning'}")
+            f"injected {counts}; at the end: {_final_state(s)}")
+
+
+def _final_state(s: dict) -> str:
+    """The discs as the emulator leaves them: commanded to 0 (and still turning down, if so), or
+    not; and a latched fault. (The state SPINNING_UP means only "not at the target yet".)"""
+    turning = max(abs(r) for r in s["measured_rad_s"])
+    if not s["discs_stopped"]:
+        text = f"discs spinning (targets {', '.join(f'{r:g}' for r in s['targets_rad_s'])} rad/s)"
+    elif turning > 0:
+        text = f"discs stopped (commanded to 0 rad/s; still turning down from {turning:.1f} rad/s)"
+    else:
+        text = "discs stopped"
+    return text + (f", FAULT: {s['reason']}" if s["state"] == "FAULT" else "")

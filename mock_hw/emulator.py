@@ -298,6 +298,7 @@ class Emulator:
             "fault_flags": int(fw.fault_flags),
             "reason": fw.reason,
             "targets_rad_s": [float(r) for r in fw.targets_rad_s],
+            "measured_rad_s": [float(r) for r in fw.measured_rad_s],
             "discs_stopped": fw.discs_stopped,
             "model_t_s": self._model_t_s,
             "sample_index": fw.sample_index,

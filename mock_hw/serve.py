@@ -14,6 +14,7 @@ from .transports.slcan import SlcanPtyTransport
 from .transports.tcp import TcpTransport, parse_host_port
 from .transports.virtual import VirtualTransport
 from .wire import CanWire, SerialWire, Wire
+from .wire_limits import check_fits_wire
 
 TRANSPORT_KINDS = ("pty", "tcp", "slcan-pty", "virtual")
 
@@ -37,9 +38,12 @@ def make_transport(kind: str, address: str | None = None) -> tuple[Transport, Ca
 def make_emulator(scene, kind: str, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
                   *, unbounded: bool = False, on_new_url: Callable[[str], None] = lambda url: None) -> Emulator:
     """A ready emulator of `scene` on a new transport of `kind` (see make_transport).
-    `unbounded`: the model runs past the scene's duration (otherwise the stream ends there)."""
+    `unbounded`: the model runs past the scene's duration (otherwise the stream ends there).
+    SceneError if the link cannot carry what the scene's rig reports or streams."""
+    sim = Simulator(scene, unbounded=unbounded)
+    check_fits_wire(scene, sim.rig_info(), can=kind in ("slcan-pty", "virtual"))
     transport, wire = make_transport(kind, address)
-    return Emulator(Simulator(scene, unbounded=unbounded), scene, transport, wire, config, on_new_url=on_new_url)
+    return Emulator(sim, scene, transport, wire, config, on_new_url=on_new_url)
 
 
 class EmulatorThread:

@@ -17,3 +17,5 @@ def read_toml(path, error: type[UserError], what: str) -> dict:
         raise error(f"{path}: invalid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise error(f"{path}: invalid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise error(f"{path}: invalid TOML: arrays or tables nested too deeply") from None

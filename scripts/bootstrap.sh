@@ -1,12 +1,19 @@
-# Sourced by scripts/demo and scripts/test: create .venv on first use and install the project
-# into it (again whenever pyproject.toml changes). Leaves $PY pointing at the venv's python.
+# Sourced by scripts/demo and scripts/test: create .venv on first use (with $PYTHON, default
+# python3: 3.11 or newer) and install the project into it (again whenever pyproject.toml
+# changes). Leaves $PY pointing at the venv's python.
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 VENV="$ROOT/.venv"
 PY="$VENV/bin/python"
 if [[ ! -x $PY ]]; then
-    echo "[bootstrap] creating $VENV" >&2
-    python3 -m venv "$VENV"
+    BASE=${PYTHON:-python3}
+    if ! "$BASE" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null; then
+        echo "[bootstrap] needs Python 3.11 or newer; $BASE is $("$BASE" --version 2>&1 || echo missing):" \
+             "give another with PYTHON=python3.11" >&2
+        exit 2
+    fi
+    echo "[bootstrap] creating $VENV with $BASE" >&2
+    "$BASE" -m venv "$VENV"
 fi
 stamp="$VENV/.installed-$(sha1sum "$ROOT/pyproject.toml" | cut -c1-12)"
 if [[ ! -e $stamp ]]; then

@@ -10,9 +10,23 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from daq.layout import LogReader
-from mock_support import REPO, RigMockProcess, reference_rows, wrapped_counts_error
+from mock_support import REPO, RigMockProcess, reference_rows, scene_table, wrapped_counts_error, write_scene
+
+ODR_HZ = 2000.0
+"""Output data rate of the acquisition tests' scene (`scene`)."""
+SCENE_RATE = 100.0
+"""The scene spins up from rest to this: commanding it keeps the rows those of `rig sim`
+whenever the command arrives (real-time runs)."""
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    """The acquisition tests' scene (scene_table at ODR_HZ), once per test module."""
+    return write_scene(tmp_path_factory.mktemp("acquire") / "scene.toml", scene_table(odr_hz=ODR_HZ))
+
 
 STATUS_RE = re.compile(r"^rig acquire: (?P<phase>\S+)\s.*samples (?P<samples>\d+)")
 

@@ -299,8 +299,30 @@ class Outcome:
 
 def report(outcome: Outcome) -> None:
     """Keep `outcome` for the report when $RIG_RELIABILITY_OUT names a folder (else nothing)."""
+    _keep(f"{outcome.order:03d}-{outcome.fault}-{outcome.link}", asdict(outcome))
+
+
+@dataclass
+class Probe:
+    """One hostile input tried with the commands alone, for docs/reliability.md's probe table:
+    what was given, what came of it (exit status and the line printed), what became of the data.
+    Every field is made from the run, not typed in."""
+
+    input: str
+    outcome: str
+    kept: str
+    order: int = 0
+    """Row order in the report."""
+
+
+def report_probe(probe: Probe) -> None:
+    """Keep `probe` for the report when $RIG_RELIABILITY_OUT names a folder (else nothing)."""
+    _keep(f"probe-{probe.order:03d}-{probe.input[:60]}", {"probe": asdict(probe)})
+
+
+def _keep(name: str, record: dict) -> None:
     folder = os.environ.get(REPORT_ENV)
     if not folder:
         return
-    name = re.sub(r"[^\w.-]+", "_", f"{outcome.order:03d}-{outcome.fault}-{outcome.link}")
-    (Path(folder) / f"{name}.json").write_text(json.dumps(asdict(outcome), indent=1))
+    file_name = re.sub(r"[^\w.-]+", "_", name) + ".json"
+    (Path(folder) / file_name).write_text(json.dumps(record, indent=1))

@@ -1,28 +1,18 @@
-"""`rig acquire` on every way out: SIGINT/SIGTERM, SIGKILL, a lost link (with and without
-reconnection), a spin-up timeout, and user mistakes (exit 2, one line, nothing written over)."""
+"""`rig acquire` on every way out but signals (tests/test_fault_signals.py): a lost link (with
+and without reconnection), a spin-up timeout, and user mistakes (exit 2, one line, nothing
+written over)."""
 from __future__ import annotations
 
 import os
-import signal
-import time
 
 import numpy as np
 import pytest
 
-from acquire_support import AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
+from acquire_support import scene  # noqa: F401 (the fixture)
+from acquire_support import ODR_HZ, SCENE_RATE, assert_rows_match_simulator, kinds, rig_mock
 from daq.cli import main
 from daq.layout import LogReader
 from mock_support import host_stopped_discs, scene_table, write_scene
-
-ODR_HZ = 2000.0
-SCENE_RATE = 100.0
-"""The scene spins up from rest to this: commanding it keeps the rows those of `rig sim`
-whenever the command arrives (real-time runs)."""
-
-
-@pytest.fixture(scope="module")
-def scene(tmp_path_factory):
-    return write_scene(tmp_path_factory.mktemp("faults") / "scene.toml", scene_table(odr_hz=ODR_HZ))
 
 
 def _one_error_line(err: str, *words: str) -> None:
@@ -30,101 +20,6 @@ def _one_error_line(err: str, *words: str) -> None:
     assert len(lines) == 1 and lines[0].startswith("rig acquire: error: "), err
     for w in words:
         assert w in lines[0], lines[0]
-
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_the_discs_and_closes_a_complete_file(sig, scene, tmp_path):
-    out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "pty") as mock:
-        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(out)])
-        try:
-            acq.wait_for(lambda phase, n: phase == "recording" and n >= 3000)
-            acq.proc.send_signal(sig)
-            rc, stdout, err = acq.finish()
-        finally:
-            acq.kill()
-        mrc, summary, _ = mock.stop()
-    assert rc == 128 + sig, err
-    assert host_stopped_discs(summary), summary["events"][-3:]
-    with LogReader(out) as log:
-        assert log.complete
-        assert log.n_samples == summary["rows_sent"] >= 3000
-        np.testing.assert_array_equal(log.column("samples/seq"), np.arange(log.n_samples))
-        stop = log.events()[-1]
-        assert stop["kind"] == "stop" and stop["outcome"] == "interrupted"
-        assert signal.Signals(sig).name in stop["reason"]
-        assert stop["recorded_s"] < 600
-        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3)
-    assert "interrupted" in stdout
-
-
-@pytest.mark.parametrize("first, second, after_s", [(signal.SIGTERM, signal.SIGTERM, 0.01),
-                                                     (signal.SIGINT, signal.SIGINT, 0.06),
-                                                     (signal.SIGTERM, signal.SIGINT, 0.15)])
-def test_a_second_signal_keeps_the_session_record(first, second, after_s, scene, tmp_path):
-    """A second signal 10-150 ms after the first (an impatient Ctrl-C) cuts the waits short;
-    the session still records the stream's stop and its outcome, prints its summary, stops the
-    discs and exits with the status of the first signal."""
-    out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "pty") as mock:
-        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(out)])
-        try:
-            seen = int(acq.wait_for(lambda phase, n: phase == "recording" and n >= 3000)["samples"])
-            acq.proc.send_signal(first)
-            time.sleep(after_s)  # the interval between the two signals: the fault injected
-            acq.proc.send_signal(second)
-            rc, stdout, err = acq.finish()
-        finally:
-            acq.kill()
-        _, summary, _ = mock.stop()
-    assert rc == 128 + first, err
-    assert "Traceback" not in err
-    assert host_stopped_discs(summary), summary["events"][-3:]
-    assert f"interrupted: {signal.Signals(first).name}" in stdout.strip().splitlines()[-1]
-    with LogReader(out) as log:
-        assert log.complete
-        k = kinds(log)
-        assert "stream_stop" in k and k[-1] == "stop"
-        stop = log.events()[-1]
-        assert stop["outcome"] == "interrupted" and signal.Signals(first).name in stop["reason"]
-        assert stop["samples"] == log.n_samples >= seen
-        np.testing.assert_array_equal(log.column("samples/seq"), np.arange(log.n_samples))
-        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3)
-
-
-def test_sigkill_leaves_every_sample_up_to_a_second_before_the_kill(scene, tmp_path, capsys):
-    out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
-        acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(out)])
-        try:
-            acq.wait_for(lambda phase, n: n > 0)  # the file exists
-            with LogReader(out) as follower:
-                while True:  # follow the file's growth (SWMR reader)
-                    follower.refresh()
-                    seen = follower.n_samples
-                    if seen >= 2 * ODR_HZ:
-                        break
-                    time.sleep(0.02)  # polling period of the follower
-            acq.proc.send_signal(signal.SIGKILL)
-            t_kill = time.time()
-            acq.proc.wait()
-        finally:
-            acq.kill()
-        mrc, summary, _ = mock.stop()
-    # the emulator saw the link close with the discs commanded: its own safe stop stopped them
-    assert summary["discs_stopped"]
-    with LogReader(out) as log:
-        assert not log.complete
-        n = log.n_samples
-        assert n >= seen
-        host_time = log.column("batches/host_time")
-        last_row = log.column("batches/first_row")[-1] + log.column("batches/n_rows")[-1]
-        assert host_time[-1] >= t_kill - 1.0  # rows received up to 1 s before the kill are there
-        assert last_row <= n
-        assert np.all(np.diff(log.column("samples/seq", 0, n)) == 1)  # real time: from the stream's start on
-        assert_rows_match_simulator(log, scene, (SCENE_RATE,) * 3, counts=1.0)
-    assert main(["inspect", str(out)]) == 0
-    assert "INCOMPLETE" in capsys.readouterr().out
 
 
 def test_lost_link_is_recorded_and_the_file_closed(scene, tmp_path, capsys):

@@ -117,8 +117,11 @@ def test_live_plot_follows_a_session_headless(agg, tmp_path, capsys, monkeypatch
     with rig_mock(scene, tmp_path, "pty") as mock:
         rc = main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "2", "-o", str(out),
                    "--quiet", "--plot", "--method", "quarter-turn"])
-        assert rc == 0, "".join(capsys.readouterr())
+        out_err = capsys.readouterr()
+        assert rc == 0, "".join(out_err)
         mock.stop()
+    # headless: said so, and recorded anyway
+    assert "--plot: no window can be shown (matplotlib backend agg" in out_err.err.lower()
     (plot,) = made
     assert plot.draws >= 2  # while recording, and the final state
     t, accel = plot.accel_lines[0].get_data()

@@ -121,6 +121,13 @@ def test_rig_bench_writes_results_charts_and_summary(small_plan, tmp_path, capsy
     summary = (out / "summary.md").read_text()
     assert "machine:" in summary and "quadcopter" in summary
     assert "results.json: written" in capsys.readouterr().out
+    # a second run does not replace the first unless told
+    args = ["bench", "--quick", "--quiet", "-o", str(out), "--figures", str(tmp_path / "fig")]
+    assert main(args) == 2
+    assert "file exists, from an earlier run (use --overwrite" in capsys.readouterr().err
+    assert (out / "summary.md").read_text() == summary
+    assert main([*args, "--overwrite"]) == 0
+    assert "--overwrite" in (out / "summary.md").read_text()  # the command that made it
 
 
 def test_rig_bench_output_that_is_a_file_is_a_user_error(tmp_path, capsys):

@@ -1,5 +1,6 @@
-"""`rig calibrate` end to end against `rig mock` (as fast as possible, pty and slcan), recorded
-sweeps (`--log`, `--from-log`), calibration files, and `rig reprocess --cal`."""
+"""`rig calibrate` end to end against `rig mock` (as fast as possible, pty and slcan) of the
+shipped calibration scene, as the README and docs/calibration.md run it, recorded sweeps (`--log`,
+`--from-log`), calibration files, and `rig reprocess --cal`."""
 from __future__ import annotations
 
 import contextlib
@@ -7,6 +8,8 @@ import dataclasses
 import io
 import json
 import subprocess
+
+import tomllib
 
 import h5py
 import numpy as np
@@ -19,9 +22,11 @@ from daq.calfile import CalibrationFileError, read_calibration, to_toml_dict, wr
 from daq.layout import LogReader
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.serve import virtual_rig
-from mock_support import RigMockProcess, write_scene
+from mock_support import REPO, RigMockProcess, write_scene
 
 ATTITUDE = f"{DIAGONAL_DEG[0]},{DIAGONAL_DEG[1]}"
+SHIPPED_SCENE = REPO / "scenes" / "calibration-tilted.toml"
+"""The scene the README's `rig calibrate --port` example is run against (docs/calibration.md)."""
 
 
 def rig(*args) -> subprocess.CompletedProcess:
@@ -42,12 +47,12 @@ def one_line_error(p: subprocess.CompletedProcess, *needles: str) -> None:
 
 @pytest.fixture(scope="module")
 def mock_rig(tmp_path_factory):
-    """`rig mock --fast` of the miscalibrated rig at rest in the diagonal pose (one pty, served to
-    one host after another); yields (url, scene table)."""
+    """`rig mock --fast` of the shipped calibration scene, the miscalibrated rig at rest in the
+    diagonal pose (one pty, served to one host after another); yields (url, scene table)."""
     tmp = tmp_path_factory.mktemp("calmock")
-    table = rig_table(odr_hz=2000.0)
-    path = write_scene(tmp / "rig.toml", table)
-    mock = RigMockProcess(path, ["--pty", "--fast"], tmp / "faults.json")
+    table = tomllib.loads(SHIPPED_SCENE.read_text())
+    assert (table["motion"]["roll_deg"], table["motion"]["pitch_deg"]) == DIAGONAL_DEG
+    mock = RigMockProcess(SHIPPED_SCENE, ["--pty", "--fast"], tmp / "faults.json")
     yield mock.url, table
     mock.stop()
 
@@ -65,9 +70,12 @@ def calibrated(mock_rig, tmp_path_factory):
 def test_calibrate_through_the_mock_finds_the_scenes_true_values(calibrated, mock_rig):
     p, cal_path, _ = calibrated
     assert p.returncode == 0, p.stderr
-    assert f"{cal_path}: calibration of rig CAL-0001 written" in p.stdout
+    assert f"{cal_path}: calibration of rig SIM-CAL-1 written" in p.stdout
+    steps = [line for line in p.stderr.splitlines() if line.startswith("rig calibrate: step ")]
+    assert len(steps) == 10 and steps[0].startswith("rig calibrate: step 1/10: discs to +")  # progress
+    assert "sweep done" in p.stderr
     cal = read_calibration(cal_path)
-    assert cal.serial_number == "CAL-0001" and cal.format_version == 1 and cal.created_utc.endswith("Z")
+    assert cal.serial_number == "SIM-CAL-1" and cal.format_version == 1 and cal.created_utc.endswith("Z")
     assert cal.nominal_radius_m == (0.005, 0.005, 0.005)
     check_against_truth(cal.discs, scene(mock_rig[1]))
 
@@ -75,7 +83,7 @@ def test_calibrate_through_the_mock_finds_the_scenes_true_values(calibrated, moc
 def test_the_recorded_sweep_gives_the_same_calibration(calibrated, tmp_path):
     _, cal_path, log_path = calibrated
     with LogReader(log_path) as log:
-        assert log.complete and log.rig_info.serial_number == "CAL-0001"
+        assert log.complete and log.rig_info.serial_number == "SIM-CAL-1"
         session = log.attr("session")
         assert session["kind"] == "calibration-sweep" and session["attitude_deg"] == list(DIAGONAL_DEG)
         commands = [e for e in log.events() if e["kind"] == "speed_command"]
@@ -172,8 +180,8 @@ def flight_log(mock_rig, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("flight")
     paths = {}
     for name, ideal in (("run", False), ("ideal", True)):
-        table = rig_table(odr_hz=2000.0, motion={"kind": "rate-table", "steps_rad_s": [0.0, 1.0, -2.0],
-                                                 "axes": "x", "step_s": 3.0, "roll_deg": 10.0})
+        motion = {"kind": "rate-table", "steps_rad_s": [0.0, 1.0, -2.0], "axes": "x", "step_s": 3.0, "roll_deg": 10.0}
+        table = rig_table(odr_hz=2000.0, serial="SIM-CAL-1", motion=motion)
         table["duration_s"] = 9.0
         table["rig"].update(disc_rate_rad_s=100.0, spin_reversal_period_s=1.0, spin_up_tau_s=0.0)
         if ideal:
@@ -200,7 +208,7 @@ def test_reprocess_with_the_calibration_matches_the_ideal_rig(calibrated, flight
         assert p.returncode == 0, p.stderr
     raw, cal, ideal = (_estimates(outs[k]) for k in ("raw", "cal", "ideal"))
     stored = json.loads(cal["attrs"]["calibration"])
-    assert stored["serial_number"] == "CAL-0001" and stored["format_version"] == 1
+    assert stored["serial_number"] == "SIM-CAL-1" and stored["format_version"] == 1
     assert stored["disc"] == to_toml_dict(read_calibration(calibrated[1]))["disc"]
     assert "calibration" not in raw["attrs"]
     for q in ("accel", "omega"):
@@ -218,7 +226,7 @@ def test_reprocess_refuses_a_calibration_of_another_rig(calibrated, flight_log, 
     write_calibration(other, dataclasses.replace(cal, serial_number="OTHER-9"))
     out = tmp_path / "x.est.h5"
     one_line_error(rig("reprocess", flight_log["run"], "--cal", other, "-o", out),
-                   str(other), "calibration is for rig 'OTHER-9', this rig is 'CAL-0001'")
+                   str(other), "calibration is for rig 'OTHER-9', this rig is 'SIM-CAL-1'")
     assert not out.exists()
     bad = tmp_path / "bad.toml"
     bad.write_text("format = 1\n")
@@ -261,5 +269,5 @@ def test_acquire_refuses_a_calibration_of_another_rig(calibrated, mock_rig, tmp_
     with virtual_rig(scene(mock_rig[1]), "calibration-refuse", EmulatorConfig(realtime=False), unbounded=True):
         p = rig("acquire", "--can", "virtual:calibration-refuse", "--speed", "100", "--duration", "1", "-o", out,
                 "--quiet", "--cal", other)
-    one_line_error(p, str(other), "calibration is for rig 'OTHER-9', this rig is 'CAL-0001'")
+    one_line_error(p, str(other), "calibration is for rig 'OTHER-9', this rig is 'SIM-CAL-1'")
     assert not out.exists()

@@ -22,8 +22,8 @@ import pytest
 from acquire_support import AcquireProcess
 from daq.layout import LogReader
 from daq.session.runner import EXIT_LOSS
-from fault_support import (GUARD_S, RATE_RAD_S, Outcome, ResettingProxy, can_session, check_rows, events,
-                           fault_scene, free_tcp_port, report)
+from fault_support import (GUARD_S, RATE_RAD_S, Outcome, Probe, ResettingProxy, can_session, check_rows, events,
+                           fault_scene, free_tcp_port, report, report_probe)
 from mock_hw.faults import FaultConfig
 from mock_support import RigMockProcess
 
@@ -99,6 +99,10 @@ def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path, 
         return
     assert verdict[-1].startswith(f"{out}: LOSS: {in_flight} of {n + in_flight} rows lost")
     assert f"{in_flight} across 1 reconnection" in verdict[-1]
+    report_probe(Probe(input="a TCP reset mid-session, `rig acquire --reconnect-s 10` (default --max-loss 0)",
+                       outcome=f"exit {rc}: {verdict[-1].replace(str(out), 'run.h5')}",
+                       kept=f"{n} rows; the {in_flight} in flight at the reset counted as lost: summary line, stop event "
+                            "and a gap event across the reconnection", order=70))
     report(Outcome(
         fault="link loss: TCP reset", link="serial (TCP)", order=40,
         injected=f"1 RST from a relay after {proxy_bytes(proxy)} bytes",

@@ -80,7 +80,10 @@ def test_signal_stops_discs_closes_pty_and_exits_0(scene_path, tmp_path, sig):
     stop = next(e for e in s["events"] if e["what"] == "stop requested")
     assert stop["detail"]["targets_rad_s"] == [30.0, 40.0, 50.0] and stop["detail"]["streaming"]
     assert s["discs_stopped"] and s["state"] != "STREAMING"
-    assert "discs stopped" in err.strip().splitlines()[-1]
+    last = err.strip().splitlines()[-1]
+    # the discs were commanded to 0 and turn down under the spin-up time constant: said as such
+    assert "at the end: discs stopped (commanded to 0 rad/s; still turning down from" in last
+    assert "SPINNING_UP" not in last
     assert not os.path.lexists(link)  # the pty's own number may already be another program's
 
 

@@ -48,6 +48,9 @@ def run(args: argparse.Namespace) -> int:
             from daq import plotting
 
             plot = plotting.LivePlot(settings.methods, interactive=True)
+            if plot.headless:
+                print(f"rig acquire: --plot: no window can be shown (matplotlib backend {plot.backend}: no display?); "
+                      f"recording anyway, draw it afterwards with rig plot {settings.output}", file=sys.stderr)
             outcome = _run_with_plot(Session(settings, display=display, stop=stop, observers=(plot,)), plot)
         else:
             outcome = Session(settings, display=display, stop=stop).run()

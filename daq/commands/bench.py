@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import tempfile
 from pathlib import Path
 
 from rigcore.errors import UserError
@@ -18,20 +19,40 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--figures", type=Path, metavar="DIR", help="write the PNG charts here instead of DIR")
     p.add_argument("--real-flight", action="store_true",
                    help="instead: each method's RMS error on scenes/real-flight.toml into DIR/real-flight.md")
+    p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+RESULTS, SUMMARY, REAL_FLIGHT = "results.json", "summary.md", "real-flight.md"
+"""The documents `rig bench` writes (the charts are estimator.bench.charts.CHARTS)."""
+
+
 def _directory(path: Path, option: str) -> Path:
+    """`path` as a folder that exists and takes files (tried with a file of its own), before
+    the long run: an unwritable place is one line now, not a traceback at the end."""
     if path.exists() and not path.is_dir():
         raise UserError(f"{option} {path}: exists and is not a directory")
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise UserError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from None
     return path
+
+
+def _refuse_earlier_run(paths: list[Path]) -> None:
+    existing = [p for p in paths if p.exists()]
+    if existing:
+        raise UserError(f"{existing[0]}: file exists, from an earlier run (use --overwrite to replace "
+                        f"{'it' if len(existing) == 1 else f'the {len(existing)} files'})")
 
 
 def _command(args: argparse.Namespace) -> str:
     """The command line that reproduces this run (for the generated documents)."""
     words = ["rig", "bench"] + (["--real-flight"] if args.real_flight else []) + (["--quick"] if args.quick else [])
     words += ["-o", str(args.output)] + (["--figures", str(args.figures)] if args.figures else [])
+    words += ["--overwrite"] if args.overwrite else []
     return " ".join(shlex.quote(w) for w in words)
 
 
@@ -39,6 +60,11 @@ def run(args: argparse.Namespace) -> int:
     out = _directory(args.output, "-o")
     figures = _directory(args.figures, "--figures") if args.figures else out
     command = _command(args)
+    if not args.overwrite:
+        from estimator.bench.charts import CHARTS
+
+        _refuse_earlier_run([out / REAL_FLIGHT] if args.real_flight else
+                            [out / RESULTS, out / SUMMARY, *(figures / name for name in CHARTS)])
     if args.real_flight:
         from estimator.bench.real_flight import write_real_flight
 
@@ -50,9 +76,9 @@ def run(args: argparse.Namespace) -> int:
     from estimator.bench.summary import summary_markdown
 
     records = run_bench(args.quick, progress=not args.quiet)
-    write_results(records, out / "results.json")
+    write_results(records, out / RESULTS)
     charts = write_charts(records, figures)
-    (out / "summary.md").write_text(summary_markdown(records, command, charts, out / "summary.md"), encoding="utf-8")
-    for path in [out / "results.json", out / "summary.md", *charts]:
+    (out / SUMMARY).write_text(summary_markdown(records, command, charts, out / SUMMARY), encoding="utf-8")
+    for path in [out / RESULTS, out / SUMMARY, *charts]:
         print(f"{path}: written")
     return 0

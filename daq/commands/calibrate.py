@@ -75,6 +75,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the rig's attitude in degrees during the sweep, if known (repeat: one per --from-log); "
                         "without it the attitude is fitted, which needs two or more poses")
     p.add_argument("--log", type=Path, metavar="SWEEP.h5", help="also record the sweep into an HDF5 log")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -115,20 +116,30 @@ def _live_sweep(args: argparse.Namespace) -> tuple[RigInfo, list[Sweep]]:
             if abs(s) > info.max_rate_rad_s:
                 raise UserError(f"--speeds: {abs(s):g} rad/s is beyond the rig's limit of {info.max_rate_rad_s:g}")
         rates = schedule(speeds)
+        if not args.quiet:
+            print(f"rig calibrate: {len(rates)} steps, each held {args.dwell_s:g} s of the rig's clock once the "
+                  f"discs have settled ({len(rates) * args.dwell_s:g} s and more)", file=sys.stderr, flush=True)
         session = {"kind": SESSION_KIND, "speeds_rad_s": rates, "dwell_s": args.dwell_s,
                    "attitude_deg": None if attitudes[0] is None else list(attitudes[0]), "port": spec}
+        progress = (lambda i, n, rate: None) if args.quiet else _step
         if args.log is None:
-            batch = record_sweep(rig, rates, args.dwell_s)
+            batch = record_sweep(rig, rates, args.dwell_s, on_step=progress)
         else:
-            batch = _record_logged(rig, info, rates, args, session)
+            batch = _record_logged(rig, info, rates, args, session, progress)
+    if not args.quiet:
+        print(f"rig calibrate: sweep done ({len(batch)} samples); fitting", file=sys.stderr, flush=True)
     return info, [Sweep(batch, attitudes[0])]
 
 
-def _record_logged(rig, info: RigInfo, rates: list[float], args, session: dict) -> SampleBatch:
+def _step(i: int, n: int, rate_rad_s: float) -> None:
+    print(f"rig calibrate: step {i + 1}/{n}: discs to {rate_rad_s:+g} rad/s", file=sys.stderr, flush=True)
+
+
+def _record_logged(rig, info: RigInfo, rates: list[float], args, session: dict, progress) -> SampleBatch:
     with LogWriter(args.log, source="acquire", attrs={"rig": info.to_dict(), "session": session},
                    overwrite=args.overwrite) as log:
         log.add_event("stream_start")
-        batch = record_sweep(rig, rates, args.dwell_s, on_batch=log.append,
+        batch = record_sweep(rig, rates, args.dwell_s, on_batch=log.append, on_step=progress,
                              on_command=lambda t, r: log.add_event("speed_command", t_s=t, rates_rad_s=list(r)))
         log.add_event("stream_stop")
     return batch

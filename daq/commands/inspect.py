@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from daq.estimates_summary import estimates_summary_lines, is_estimates_file
 from daq.layout import LogReader
 from rigcore.constants import AXES
+from rigcore.errors import LogFormatError
 
 HELP = "summarise a log; --follow watches a log while it is written"
 
@@ -43,6 +45,14 @@ def channel_stats(log: LogReader) -> dict[str, np.ndarray]:
     return {"mean": mean, "std": std, "min": lo, "max": hi}
 
 
+def sampling_text(rig) -> str:
+    """'odr 4000 Hz', or for triggered sampling (odr 0) what triggers it."""
+    if rig.odr_hz > 0:
+        return f"odr {rig.odr_hz:g} Hz"
+    disc = rig.extra.get("reference_disc") or "x"
+    return f"quarter-turn sampling (4 a turn of disc {disc})"
+
+
 def summary_lines(log: LogReader) -> list[str]:
     n = log.n_samples
     lines = [f"file      {log.path}", f"source    {log.attr('source')}   format {log.attr('format')} "
@@ -51,7 +61,7 @@ def summary_lines(log: LogReader) -> list[str]:
     rig = log.rig_info
     if rig:
         lines.append(f"rig       {rig.serial_number}  firmware {rig.firmware_version}  radius "
-                     f"{', '.join(f'{r * 1e3:g}' for r in rig.radius_m)} mm  odr {rig.odr_hz:g} Hz  "
+                     f"{', '.join(f'{r * 1e3:g}' for r in rig.radius_m)} mm  {sampling_text(rig)}  "
                      f"cpr {rig.encoder_cpr}")
     if n:
         t = log.column("samples/t", 0, n)
@@ -96,6 +106,13 @@ def follow(log: LogReader, idle_timeout_s: float, interval_s: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        LogReader(args.log).close()
+    except LogFormatError:
+        if not is_estimates_file(args.log):
+            raise
+        print("\n".join(estimates_summary_lines(args.log)))  # a rig reprocess output
+        return 0
     if args.follow:
         with LogReader(args.log) as log:
             try:

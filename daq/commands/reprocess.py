@@ -14,6 +14,7 @@ from estimator import make_estimator, method_names, method_params
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
+from rigcore.paths import check_input_file
 
 HELP = "run estimators over recorded logs; writes one estimates file per input"
 
@@ -74,6 +75,16 @@ def _outputs(args: argparse.Namespace) -> list[Path]:
     return [args.output / (p.stem + ".est.h5") for p in args.inputs]
 
 
+def _check_distinct(inputs: list[Path], outputs: list[Path]) -> None:
+    """Two inputs must not share an output (a/run.h5 and b/run.h5 into one folder)."""
+    first: dict[Path, Path] = {}
+    for src, dst in zip(inputs, outputs):
+        other = first.setdefault(dst.resolve(), src)
+        if other is not src:
+            raise UserError(f"{other} and {src} would both be written to {dst}: reprocess them into different "
+                            "folders, or one at a time with -o FILE")
+
+
 def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                    overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
     """Stream `src` through each method into `dst`; returns estimates written per method. With
@@ -123,9 +134,9 @@ def run(args: argparse.Namespace) -> int:
     params = _params(args)
     _check_params(methods, params)
     outputs = _outputs(args)
+    _check_distinct(args.inputs, outputs)
     for src, dst in zip(args.inputs, outputs):
-        if not src.is_file():
-            raise UserError(f"{src}: no such file")
+        check_input_file(src)
         if dst.exists() and not args.overwrite:
             raise UserError(f"{dst}: file exists (use --overwrite to replace it)")
         if dst.resolve() == src.resolve():

@@ -28,6 +28,7 @@ def simulate_to_log(scene, output: Path, *, overwrite: bool = False, compress: b
                     progress: bool = True) -> int:
     """Write the whole scene to `output`; returns the number of samples."""
     sim = Simulator(scene)
+    block = sim.next_block(BLOCK_ROWS)  # a scene the model cannot compute fails before the file exists
     attrs = {"scene": scene.to_dict(), "rig": sim.rig_info().to_dict()}
     contents = LogContents(truth=True, reference=True)
     with LogWriter(output, source="sim", attrs=attrs, contents=contents, overwrite=overwrite,
@@ -36,7 +37,6 @@ def simulate_to_log(scene, output: Path, *, overwrite: bool = False, compress: b
             tqdm(total=scene.duration_s, unit="s", unit_scale=True, disable=None if progress else True,
                  desc=f"sim {output.name}", leave=False) as bar:
         while True:
-            block = sim.next_block(BLOCK_ROWS)
             log.append(block.samples)
             log.append_truth(block.truth_accel_m_s2, block.truth_omega_rad_s)
             log.append_reference(block.fixed_accel_m_s2)
@@ -45,6 +45,7 @@ def simulate_to_log(scene, output: Path, *, overwrite: bool = False, compress: b
                 bar.refresh()
             if len(block.samples) < BLOCK_ROWS:
                 break
+            block = sim.next_block(BLOCK_ROWS)
         return log.n_samples
 
 

@@ -232,7 +232,10 @@ def merge(command_line: dict[str, Any], file_settings: dict[str, Any]) -> dict[s
                 merged.pop(k, None)
     for key, value in command_line.items():
         if key == "param":
-            value = _params(value)
+            try:
+                value = _params(value)
+            except ValueError as exc:
+                raise SessionError(f"--param: {exc}") from None
         merged[key] = value
     return merged
 

@@ -28,7 +28,15 @@ from .messages import (
     error_meaning,
     fault_names,
 )
-from .scaling import accel_to_counts, angle_to_counts, counts_to_accel, counts_to_angle, time_to_us
+from .scaling import (
+    ACCEL_COUNTS_MAX,
+    ENCODER_CPR_MAX,
+    accel_to_counts,
+    angle_to_counts,
+    counts_to_accel,
+    counts_to_angle,
+    time_to_us,
+)
 
 __all__ = [
     "CAN_BITRATE", "CanDecoder", "CanId", "encode_can", "load_dbc",
@@ -37,5 +45,6 @@ __all__ = [
     "Ack", "ErrorCode", "Fault", "Heartbeat", "Hello", "Info", "Message", "MsgType", "Nak",
     "Samples", "SetSpeed", "StartStream", "State", "Status", "StopStream",
     "error_meaning", "fault_names",
+    "ACCEL_COUNTS_MAX", "ENCODER_CPR_MAX",
     "accel_to_counts", "angle_to_counts", "counts_to_accel", "counts_to_angle", "time_to_us",
 ]

@@ -8,11 +8,15 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 US_WRAP = 1 << 32
 """The device clock on the wire is microseconds modulo 2**32 (wraps every 71.6 minutes)."""
+ACCEL_COUNTS_MAX = 2**31 - 1
+"""Accelerometer counts travel as int32: a rig's full scale is at most this many LSBs."""
+ENCODER_CPR_MAX = 2**32 - 1
+"""Encoder counts travel as u32, and INFO gives the counts per revolution as u32."""
 
 
 def accel_to_counts(accel_m_s2: np.ndarray, lsb_m_s2: float, full_scale_m_s2: float) -> np.ndarray:
     """counts = rint(accel / lsb), saturated at +-rint(full_scale / lsb); int32."""
-    limit = min(round(full_scale_m_s2 / lsb_m_s2), 2**31 - 1)
+    limit = min(round(full_scale_m_s2 / lsb_m_s2), ACCEL_COUNTS_MAX)
     return np.clip(np.rint(np.asarray(accel_m_s2) / lsb_m_s2), -limit, limit).astype(np.int32)
 
 

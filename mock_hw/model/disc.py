@@ -4,7 +4,9 @@ time, no accumulated step error).
 
 Nominal rate in a segment starting at t_k with rate w_k and target W, time constant tau:
     w(t) = W + (w_k - W) exp(-(t - t_k)/tau)          (tau = 0: w = W at once)
-    theta(t) = theta_k + W s - (w_k - W) tau expm1(-s/tau),  s = t - t_k
+    theta(t) = theta_k + W s + (w_k - W) s exprel(-s/tau),  s = t - t_k
+(exprel(x) = expm1(x) / x: the same as -(w_k - W) tau expm1(-s/tau), without overflowing for a
+huge tau).
 Ripple multiplies the rate by (1 + eps sin(phase)), phase = theta_nominal + phi (once per
 revolution) or 2 pi f t + phi (fixed frequency); its angle is integrated in closed form too.
 """
@@ -16,6 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .scene import DiscConfig
+
+
+def _exprel(x):
+    """expm1(x) / x (1 at x = 0), elementwise."""
+    x = np.asarray(x, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(x == 0.0, 1.0, np.expm1(x) / np.where(x == 0.0, 1.0, x))
 
 
 @dataclass(frozen=True)
@@ -115,7 +124,7 @@ class DiscModel:
         if spinning_up:
             e = np.exp(-s / tau_safe)
             rate = W + d * e
-            theta = th0 + W * s - d * tau_safe * np.expm1(-s / tau_safe)
+            theta = th0 + W * s + d * s * _exprel(-s / tau_safe)
             rate_dot = -d / tau_safe * e
         else:
             rate = np.full(s.shape, W) if isinstance(W, float) else W.copy()

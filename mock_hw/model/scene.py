@@ -6,6 +6,8 @@ Per-disc tuples are ordered like every (N, 3) array: the discs about body X, Y, 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from dataclasses import dataclass, field
 from typing import Union
 
@@ -16,6 +18,13 @@ from rigcore.errors import SceneError
 Vec3 = tuple[float, float, float]
 
 QUARTER_TURN = "quarter-turn"
+
+MAX_DURATION_S = 2.0**53 / 1e6
+"""Longest scene (285 years): seconds in a float64 keep the device clock's microseconds exact."""
+MAX_ODR_HZ = 1e6
+"""Highest output data rate: the device clock counts microseconds, so rows are at least 1 us apart."""
+MIN_REVERSAL_PERIOD_S = 1e-3
+"""Shortest spin-reversal period (the disc model adds a segment at every reversal)."""
 
 
 @dataclass(frozen=True)
@@ -215,13 +224,23 @@ class Scene:
         """JSON-able content (tuples become lists), e.g. for HDF5 attributes."""
         return _jsonable(dataclasses.asdict(self))
 
+    def identity(self) -> str:
+        """What makes two runs give the same rows, as 16 hex digits: the scene's content and seed,
+        not its file's name, description or duration (an emulator runs past it)."""
+        d = self.to_dict()
+        for key in ("path", "description", "duration_s"):
+            d.pop(key)
+        d["motion"].pop("path", None)  # a replay's resolved path: where the file is, not what it holds
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
     def with_overrides(self, duration_s: float | None = None, seed: int | None = None) -> "Scene":
         """The same scene with a different duration and/or seed (None keeps the scene's)."""
         new = self
         if duration_s is not None:
             duration_s = float(duration_s)
-            if not duration_s > 0.0:
-                raise SceneError(f"{self.path}: duration_s: must be > 0, got {duration_s:g}")
+            if not 0.0 < duration_s <= MAX_DURATION_S:
+                raise SceneError(f"{self.path}: duration_s: must be > 0 and at most {MAX_DURATION_S:.4g} s, "
+                                 f"got {duration_s:g}")
             check_replay_span(self.path, self.motion, duration_s)
             new = dataclasses.replace(new, duration_s=duration_s)
         if seed is not None:

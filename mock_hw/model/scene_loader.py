@@ -12,6 +12,9 @@ from rigcore.tomlfile import read_toml
 
 from .replay import read_replay_csv
 from .scene import (
+    MAX_DURATION_S,
+    MAX_ODR_HZ,
+    MIN_REVERSAL_PERIOD_S,
     QUARTER_TURN,
     ConstantMotion,
     DiscConfig,
@@ -63,7 +66,7 @@ class _Table:
         return self.data[key]
 
     def number(self, key: str, default: float | None = None, *, minimum: float | None = None,
-               positive: bool = False, below: float | None = None) -> float:
+               positive: bool = False, below: float | None = None, maximum: float | None = None) -> float:
         if key not in self.data:
             if default is None:
                 raise self.error(key, "missing (required)")
@@ -75,6 +78,8 @@ class _Table:
         if not math.isfinite(v):
             raise self.error(key, f"expected a finite number, got {v}")
         self._check_range(key, v, minimum, positive, below)
+        if maximum is not None and v > maximum:
+            raise self.error(key, f"must be <= {maximum:.4g}, got {v:g}")
         return v
 
     def _check_range(self, key, v, minimum, positive, below) -> None:
@@ -166,7 +171,7 @@ def load_scene(path) -> Scene:
 def scene_from_dict(data: dict, file: str, base_dir: Path) -> Scene:
     """Build a Scene from parsed TOML content (file names the source in messages)."""
     top = _Table(file, "", data)
-    duration_s = top.number("duration_s", positive=True)
+    duration_s = top.number("duration_s", positive=True, maximum=MAX_DURATION_S)
     seed = top.integer("seed", 0, minimum=0)
     description = top.string("description", "")
     rig = _read_rig(top.table("rig"))
@@ -196,7 +201,7 @@ def _read_rig(t: _Table) -> RigConfig:
         if isinstance(v, str):
             sampling = t.string("sampling", None, choices=(QUARTER_TURN,))
         elif _is_number(v):
-            sampling = t.number("sampling", positive=True)
+            sampling = t.number("sampling", positive=True, maximum=MAX_ODR_HZ)
         else:
             raise t.error("sampling", f'expected a number (samples/s) or "{QUARTER_TURN}", got {_show(v)}')
     centre = d.centre_m
@@ -223,6 +228,9 @@ def _read_rig(t: _Table) -> RigConfig:
         start_from_rest=t.boolean("start_from_rest", d.start_from_rest),
     )
     t.finish()
+    if 0.0 < rig.spin_reversal_period_s < MIN_REVERSAL_PERIOD_S:
+        raise t.error("spin_reversal_period_s", f"must be 0 (off) or at least {MIN_REVERSAL_PERIOD_S:g} s, "
+                                                f"got {rig.spin_reversal_period_s:g}")
     if any(abs(r) > rig.max_rate_rad_s for r in rates):
         raise t.error(rates_key, f"|rate| must not exceed max_rate_rad_s = {rig.max_rate_rad_s:g}")
     if rig.quarter_turn:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigcore.batch import SampleBatch
-from rigcore.errors import RigRefused
+from rigcore.errors import RigRefused, SceneError
 from rigcore.riginfo import RigInfo
 
 from .accel_errors import AccelErrors
@@ -70,6 +70,7 @@ class Simulator:
             self._clock = FixedRateClock(rig.odr_hz)
         self._seq = 0
         self._now_s = 0.0
+        self._scene_id = scene.identity()
 
     # --- state ------------------------------------------------------------------------------
     @property
@@ -109,7 +110,8 @@ class Simulator:
             extra={"sampling": "quarter-turn" if rig.quarter_turn else "fixed-rate",
                    "reference_disc": "x" if rig.quarter_turn else "",
                    "encoder_offset_rad": list(rig.encoder_offset_rad),
-                   "disc_rates_rad_s": list(rig.disc_rates_rad_s)},
+                   "disc_rates_rad_s": list(rig.disc_rates_rad_s),
+                   "scene_id": self._scene_id},
         )
 
     # --- commands ---------------------------------------------------------------------------
@@ -151,6 +153,7 @@ class Simulator:
         self._now_s = max(self._now_s, float(t_end_s))
         return block
 
+    @np.errstate(over="ignore", invalid="ignore")  # an overflow is reported by _check_finite
     def _compute(self, t: np.ndarray, *, grid: bool, level: np.ndarray | None = None) -> SimBlock:
         n, first = t.size, self._seq
         rig = self.scene.rig
@@ -180,6 +183,7 @@ class Simulator:
         if level is not None:
             angle[0] = (level % 4) * QUARTER
         rate = np.array([s.rate for s in spin_stamp]).reshape(3, n)
+        self._check_finite(t, accel, fixed, angle, rate)
         seq = np.arange(first, first + n, dtype=np.int64)
         self._seq += n
         if n:
@@ -188,6 +192,16 @@ class Simulator:
                             disc_rate_rad_s=np.ascontiguousarray(rate.T), seq=seq)
         return SimBlock(batch, np.ascontiguousarray(at_stamp.f0.T), np.ascontiguousarray(at_stamp.omega.T),
                         np.ascontiguousarray(fixed.T))
+
+    def _check_finite(self, t: np.ndarray, *columns: np.ndarray) -> None:
+        """A scene value beyond what the model can compute (an overflow) must not become NaN rows."""
+        ok = np.isfinite(t)
+        for c in columns:
+            ok &= np.isfinite(c).all(axis=0)
+        if not ok.all():
+            i = int(np.argmin(ok))
+            raise SceneError(f"{self.scene.path}: the model gave a non-finite reading at t = {t[i]:.6g} s "
+                             "(a scene value too large or too small for it to compute)")
 
     def _encoder_angle(self, theta: np.ndarray) -> np.ndarray:
         """Measured angle in [0, 2 pi): wrapped, and rounded to the nearest whole count if quantised (the
