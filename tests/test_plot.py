@@ -1,5 +1,6 @@
 """`rig plot`: the picture of a simulated log with estimates against truth, the binning that
-keeps long logs drawable, truth matched by sequence number, and the live plot drawn headless."""
+keeps long logs drawable, truth matched by sequence number (and only from the same scene and
+seed), and the live plot drawn headless."""
 from __future__ import annotations
 
 import matplotlib
@@ -14,6 +15,7 @@ from daq import plotting  # noqa: E402
 from daq.cli import main  # noqa: E402
 from daq.layout import LogReader, LogWriter  # noqa: E402
 from mock_hw.model import Simulator, load_scene  # noqa: E402
+from acquire_support import rig_mock  # noqa: E402
 from mock_support import scene_table, write_scene  # noqa: E402
 
 
@@ -80,6 +82,25 @@ def test_truth_from_a_simulated_log_is_matched_by_sequence_number(sim_log, tmp_p
     png = tmp_path / "part.png"
     assert main(["plot", str(part), "-o", str(png), "--truth", str(sim)]) == 0
     assert main(["plot", str(part), "-o", str(tmp_path / "p2.png"), "--truth", str(part)]) == 2
+
+
+def test_truth_is_taken_only_from_the_scene_and_seed_the_emulator_ran(sim_log, tmp_path, capsys):
+    """The emulator reports its scene's identity in INFO: a `rig acquire` log of `rig mock`
+    takes its truth from `rig sim` of the same scene and seed, and refuses another seed's."""
+    scene, sim = sim_log
+    run = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "pty") as mock:
+        assert main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "1", "-o", str(run),
+                     "--quiet"]) == 0
+        mock.stop()
+    other = tmp_path / "other.h5"
+    assert main(["sim", str(scene), "-o", str(other), "--seed", "12", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(run), "-o", str(tmp_path / "run.png"), "--truth", str(sim)]) == 0
+    assert "body specific force" in capsys.readouterr().out
+    assert main(["plot", str(run), "-o", str(tmp_path / "other.png"), "--truth", str(other)]) == 2
+    assert "another scene or seed" in capsys.readouterr().err
+    assert not (tmp_path / "other.png").exists()
 
 
 def test_live_plot_keeps_the_latest_window(sim_log):

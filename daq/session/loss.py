@@ -48,8 +48,8 @@ class Loss:
                 why.append("the rig reported TX_OVERRUN: the link did not carry its rows")
             dropped = {k: v for k, v in sorted(self.decoder_drops.items()) if v}
             if dropped:
-                why.append(f"the decoder dropped {sum(dropped.values())} frames "
-                           f"({', '.join(f'{k} {v}' for k, v in dropped.items())})")
+                why.append(f"the decoder dropped {sum(dropped.values())} frames: "
+                           f"{', '.join(f'{k} {v}' for k, v in dropped.items())}")
             out.append(f"{self.gap_rows} in {self.gaps} gaps" + (f" ({'; '.join(why)})" if why else ""))
         if self.reconnect_rows:
             out.append(f"{self.reconnect_rows} across {self.reconnect_gaps} reconnection"
