@@ -175,15 +175,14 @@ class Rig(ABC):
         if self._closed:
             return
         self._closed = True
+        if not self._heard:  # a rig that never answered is told once, and not waited for long
+            self.hurry()
         try:
             for msg in (SetSpeed((0.0, 0.0, 0.0)), StopStream()):
                 if self._link_error is not None:
                     break
                 try:
-                    if self._heard:
-                        self._command(msg, Ack)
-                    else:  # a rig that never answered is told once, not waited for
-                        self._transmit(msg)
+                    self._command(msg, Ack)
                 except (LinkError, RigRefused) as exc:
                     self._event("close_failed", f"{type(msg).__name__}: {exc}")
         finally:
