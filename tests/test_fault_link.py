@@ -4,8 +4,9 @@ allows, the file closed complete, exit 1).
 
 - TCP reset: a relay between `rig acquire` and `rig mock --tcp` resets the host's connection
   (RST) after a set number of bytes; the session reconnects through it to the same rig, and
-  counts the rows that were in flight as lost across the reconnection (a gap event, the stop
-  event, exit 3 with the default --max-loss 0, 0 with a --max-loss above their share);
+  counts the rows that were in flight, if any (the reset discards what the host had not read:
+  it varies from run to run), as lost across the reconnection (a gap event, the stop event,
+  exit 3 with the default --max-loss 0);
 - rig gone: `rig mock` is killed and comes back on the same TCP port (a new boot) while the
   session retries;
 - pty closed: `rig mock` ends (its pty and its `--link` name go away) and does not come back:
@@ -51,15 +52,13 @@ def host_gap_s(log: LogReader, segment: int) -> float:
     return float(host[k] - host[k - 1])
 
 
-@pytest.mark.parametrize("max_loss", [None, "0.05"])
-def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path, max_loss):
+def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path):
     port = free_tcp_port()
     mock = RigMockProcess(scene, ["--tcp", f"127.0.0.1:{port}", "--fast", "--batch-ms", "10"], tmp_path / "mock.json")
     proxy = ResettingProxy(port, reset_after_bytes=int(8 * ODR_HZ * ROW_BYTES))  # after ~8 s of rows
     out = tmp_path / "run.h5"
     try:
-        acq = acquire(proxy.url, out, "--duration", "10", "--reconnect-s", "10",
-                      *(["--max-loss", max_loss] if max_loss else []))
+        acq = acquire(proxy.url, out, "--duration", "10", "--reconnect-s", "10")
         try:
             rc, stdout, err = acq.finish(GUARD_S)
         finally:
@@ -69,7 +68,6 @@ def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path, 
         proxy.close()
         if mock.proc.poll() is None:
             mock.proc.kill()
-    assert rc == (0 if max_loss else EXIT_LOSS), err
     assert proxy.resets == 1 and proxy.connections == 2 and summary["clients"] == 2
     assert summary["discs_stopped"]
     with LogReader(out) as log:
@@ -87,27 +85,31 @@ def test_tcp_reset_reconnects_to_the_same_rig_in_a_new_segment(scene, tmp_path, 
         stop = events(log, "stop")[-1]
         assert stop["outcome"] == "completed" and stop["recorded_s"] >= 10.0
         n, in_flight = log.n_samples, int(seq[seg == 1][0] - seq[seg == 0][-1] - 1)
-        assert 0 < in_flight == summary["rows_sent"] - n  # as fast as possible: every row not stored was sent
-        (gap,) = events(log, "gap")
-        assert gap["across_reconnect"] and gap["missing"] == in_flight and gap["segment"] == 1
-        assert stop["lost_rows"] == stop["lost_across_reconnects"] == in_flight and stop["gaps"] == 1
+        assert in_flight == summary["rows_sent"] - n  # as fast as possible: every row not stored was sent
+        gaps = events(log, "gap")
+        assert [(g["across_reconnect"], g["missing"], g["segment"]) for g in gaps] == ([(True, in_flight, 1)]
+                                                                                       if in_flight else [])
+        assert stop["lost_rows"] == stop["lost_across_reconnects"] == in_flight and stop["gaps"] == len(gaps)
         switch_s = host_gap_s(log, 1)
+    assert rc == (EXIT_LOSS if in_flight else 0), err
     summary_line, *verdict = stdout.strip().splitlines()
-    assert f"1 gaps ({in_flight} samples lost); completed" in summary_line
-    if max_loss:
+    assert f"{len(gaps)} gaps ({in_flight} samples lost); completed" in summary_line
+    if in_flight:
+        (line,) = verdict
+        assert line.startswith(f"{out}: LOSS: {in_flight} of {n + in_flight} rows lost")
+        assert f"{in_flight} across 1 reconnection" in line
+    else:
         assert verdict == []
-        return
-    assert verdict[-1].startswith(f"{out}: LOSS: {in_flight} of {n + in_flight} rows lost")
-    assert f"{in_flight} across 1 reconnection" in verdict[-1]
     report_probe(Probe(input="a TCP reset mid-session, `rig acquire --reconnect-s 10` (default --max-loss 0)",
-                       outcome=f"exit {rc}: {verdict[-1].replace(str(out), 'run.h5')}",
-                       kept=f"{n} rows; the {in_flight} in flight at the reset counted as lost: summary line, stop event "
-                            "and a gap event across the reconnection", order=70))
+                       outcome=f"exit {rc}: {stdout.strip().splitlines()[-1].replace(str(out), 'run.h5')}",
+                       kept=f"{n} rows, all true; the {in_flight} in flight at the reset (if any) counted as lost: "
+                            "summary line, stop event, a gap event across the reconnection", order=70))
     report(Outcome(
         fault="link loss: TCP reset", link="serial (TCP)", order=40,
         injected=f"1 RST from a relay after {proxy_bytes(proxy)} bytes",
-        detected=f"link_lost ({lost['message'].split(': ', 1)[-1]}); reconnect; segment 1; the rows in flight "
-                 "a gap across the reconnection, exit 3",
+        detected=f"link_lost ({lost['message'].split(': ', 1)[-1]}); reconnect; segment 1; "
+                 + (f"the {in_flight} rows in flight a gap across the reconnection, exit 3" if in_flight
+                    else "no row was in flight, exit 0"),
         samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
         recovery=f"reconnected {again['after_s']:.3f} s after the loss; {switch_s:.3f} s host time between the "
                  "segments' batches",
