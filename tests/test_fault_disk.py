@@ -52,7 +52,7 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
             mock.proc.kill()
     assert acq.returncode == 1, acq.stderr
     assert acq.stderr == ""  # no traceback, no HDF5 error stack
-    line, loss = acq.stdout.strip().splitlines()
+    line, *loss = acq.stdout.strip().splitlines()
     assert "disk_full" in line and "no room left for the log" in line and str(out) in line
     written = int(re.search(r"writing stopped after (\d+) samples", line)[1])
     assert host_stopped_discs(summary), summary["events"][-3:]
@@ -67,7 +67,13 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
         assert stop["outcome"] == "disk_full" and stop["samples"] == n
         assert n + stop["rows_not_written"] <= summary["rows_sent"]
         not_written = stop["rows_not_written"]
-        assert stop["lost_rows"] == not_written and f"{not_written} not written (no room" in loss
+        assert stop["lost_rows"] == not_written
+        # rows taken but not written are lost, and said so (there may be none: the limit can fall
+        # between two flushes with nothing pending)
+        assert bool(loss) == (not_written > 0)
+        for verdict in loss:
+            assert verdict.startswith(f"{out}: LOSS: {not_written} of {n + not_written} rows lost")
+            assert f"{not_written} not written (no room" in verdict
     size = out.stat().st_size
     report(Outcome(
         fault=f"disk full (file size limit {LIMIT_BYTES >> 20} MiB)", link="serial (pty)", order=60,
