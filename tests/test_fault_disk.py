@@ -1,9 +1,10 @@
 """A full disk during a session: `rig acquire` under a file size limit (RLIMIT_FSIZE, set in the
 child before it runs; SIGXFSZ ignored so a write beyond it fails instead of killing it). The
 log stops taking rows before HDF5 would meet the failed write (it does not survive one), the
-session says why (one line, exit 1), the discs are commanded to stop, and the file is closed
-complete and readable, holding every row written up to then; the free-space side of the check
-is shown with a file system reporting little room."""
+session says why (its summary line, and the loss line if rows were taken but not written;
+exit 1), the discs are commanded to stop, and the file is closed complete and readable, holding
+every row written up to then; the free-space side of the check is shown with a file system
+reporting little room."""
 from __future__ import annotations
 
 import os
@@ -79,7 +80,8 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
         fault=f"disk full (file size limit {LIMIT_BYTES >> 20} MiB)", link="serial (pty)", order=60,
         injected=f"RLIMIT_FSIZE {LIMIT_BYTES} bytes on rig acquire",
         detected=f"writing stopped {(LIMIT_BYTES - size) / 2**20:.1f} MiB short of the limit (the next flush would "
-                 "not have fitted with the reserve): 'disk_full' outcome, one line, exit 1",
+                 "not have fitted with the reserve): 'disk_full' outcome, exit 1; "
+                 + ("the summary line and the loss line" if not_written else "the summary line"),
         samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
         recovery=f"none (needs room): discs stopped, file closed complete at {size} bytes; "
                  f"{not_written} rows received after the last write not stored",
