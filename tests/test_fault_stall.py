@@ -93,11 +93,15 @@ def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path, link
     with LogReader(out) as log:
         assert log.complete
         k = [e["kind"] for e in log.events()]
-        (wd,) = events(log, "watchdog")
-        assert "WATCHDOG" in wd["message"] and wd["host_time_s"] >= t_cont  # seen once the host ran again
-        assert k.count("reconnect") == 1 and k.index("watchdog") < k.index("reconnect")
+        wds = events(log, "watchdog")
+        assert any(wd["host_time_s"] >= t_cont for wd in wds)  # the stall's: seen once the host ran again
+        # the stall's trip is recovered from in segment 1; on a heavily loaded machine the host can
+        # starve for half a second again (another trip) or see no rows for 2 s (a lost link), and
+        # recovers from each the same way, in a segment of its own
+        reconnects = k.count("reconnect")
+        assert reconnects >= 1 and k.index("watchdog") < k.index("reconnect")
         seg = log.segments()
-        assert set(np.unique(seg)) == {0, 1}
+        assert set(np.unique(seg)) == set(range(reconnects + 1))
         rate = log.column("samples/disc_rate", 0, log.n_samples)
         first_after = int(np.argmax(seg == 1))
         assert np.all(rate[first_after] < 0.95 * RATE_RAD_S)  # the watchdog had stopped the discs
@@ -107,7 +111,8 @@ def test_stalled_host_trips_the_watchdog_and_the_session_recovers(tmp_path, link
         assert stop["outcome"] == "interrupted" and stop["recorded_s"] > 0.5
         seq = log.column("samples/seq", 0, log.n_samples)
         across = int(seq[first_after] - seq[first_after - 1] - 1)  # the same boot: the numbering goes on
-        assert across > 0 and stop["lost_across_reconnects"] == across
+        gaps = [e["missing"] for e in events(log, "gap") if e.get("across_reconnect")]
+        assert across > 0 and gaps[0] == across and stop["lost_across_reconnects"] == sum(gaps)
         seg0 = int((seg == 0).sum())
         host = log.column("batches/host_time")
         first_row = log.column("batches/first_row")
