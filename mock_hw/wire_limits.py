@@ -4,8 +4,8 @@ the emulator never clips or wraps a value without saying so. The one clipping le
 rig's full scale, which the firmware flags (ACCEL_SATURATED)."""
 from __future__ import annotations
 
-from drivers.protocol import ACCEL_COUNTS_MAX, ENCODER_CPR_MAX, Info, encode, encode_can
-from drivers.protocol.can_map import ENCODER_MAX_CPR, RATE_MAX_RAD_S
+from wire import ACCEL_COUNTS_MAX, ENCODER_CPR_MAX, Info, encode, encode_can
+from wire.can_map import ENCODER_MAX_CPR, RATE_MAX_RAD_S
 from rigcore.errors import SceneError
 from rigcore.riginfo import RigInfo
 

@@ -17,6 +17,7 @@ import pytest
 
 from daq.layout import LogWriter
 from daq.session import recorder, runner
+from rigcore.errors import LogLost, UserError
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = sorted((REPO / "docs").glob("*.md")) + [REPO / "README.md"]
@@ -25,8 +26,9 @@ ADDED_IN = {"tomllib": (3, 11)}
 """Standard-library modules newer than some Pythons, and the version that brought them."""
 
 
-TEXTS = sorted({*DOCS, *(p for p in (REPO / "scripts").iterdir() if p.is_file()), *(REPO / "scenes").glob("*.toml")})
-"""The documents, scripts and scenes a user reads or runs."""
+TEXTS = sorted({*DOCS, *(p for p in (REPO / "scripts").iterdir() if p.is_file()), *(REPO / "tools").rglob("*.py"),
+                *(REPO / "scenes").glob("*.toml")})
+"""The documents, scripts (and the tools they run) and scenes a user reads or runs."""
 
 
 def test_the_readme_gives_the_python_that_pyproject_requires_and_the_code_needs():
@@ -87,6 +89,7 @@ def test_the_exit_statuses_of_rig_acquire_are_in_one_table_that_matches_the_code
     section = text.split("## Exit statuses", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| ([\d, ]+) \|", section, re.M)
     statuses = {int(s) for row in rows for s in row.split(",")}
-    code = {runner.EXIT_COMPLETED, runner.EXIT_ENDED_EARLY, runner.EXIT_LOSS, 2, 128 + 2, 128 + 15}
+    code = {runner.EXIT_COMPLETED, runner.EXIT_ENDED_EARLY, runner.EXIT_LOSS, UserError.exit_status,
+            LogLost.exit_status, 128 + 2, 128 + 15}
     assert statuses == code
     assert text.count("## Exit statuses") == 1

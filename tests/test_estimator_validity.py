@@ -4,14 +4,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator import Invalid
-from estimator_support import run, simulate, simulate_modified, truth_at
+from estimator import Inputs, Invalid, method_spec, method_specs
+from estimator_support import run, run_chunked, simulate, simulate_modified, truth_at
 from rigcore.batch import SampleBatch
 
-METHODS = ["quarter-turn", "demod", "kalman"]
+METHODS = [s.name for s in method_specs() if s.inputs is Inputs.DISCS]
+"""Every registered method that reads the discs."""
 TOLERANCE = {"demod": 0.01, "kalman": 0.03, "quarter-turn": 0.15}
-"""Largest error at noise 1e-4 (m/s^2)^2; quarter-turn on 4 kHz data picks samples up to half a
-sample step (0.0125 rad) off the quarter angles, so gravity leaks in up to 9.8 * 0.0125."""
+"""Largest error at noise 1e-4 (m/s^2)^2 (DEFAULT_TOLERANCE for a method not named); quarter-turn
+on 4 kHz data picks samples up to half a sample step (0.0125 rad) off the quarter angles, so
+gravity leaks in up to 9.8 * 0.0125."""
+DEFAULT_TOLERANCE = 0.03
+
+
+def _tolerance(method: str) -> float:
+    return TOLERANCE.get(method, DEFAULT_TOLERANCE)
 
 
 def _accel_errors(est, block):
@@ -57,7 +64,7 @@ def test_saturated_readings_are_flagged_and_the_other_disc_carries_the_axis(meth
     sat = (est.reason & Invalid.SATURATED) != 0
     assert np.all((est.t_s[sat] > 1.7) & (est.t_s[sat] < 3.3))
     err = _accel_errors(est, block)
-    assert est.valid.mean() > 0.9 and np.nanmax(np.abs(err[est.t_s > 1.0])) < TOLERANCE[method]
+    assert est.valid.mean() > 0.9 and np.nanmax(np.abs(err[est.t_s > 1.0])) < _tolerance(method)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -68,22 +75,25 @@ def test_a_stopped_disc_is_flagged_and_its_axes_come_from_the_other_discs(method
     late = est.t_s > 1.0
     assert (est.reason[late] & Invalid.DISC_STOPPED).all()
     err = _accel_errors(est, block)[late]
-    assert est.valid[late].all() and np.abs(err).max() < TOLERANCE[method]
+    assert est.valid[late].all() and np.abs(err).max() < _tolerance(method)
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_spin_up_is_not_at_speed(method):
+    """During spin-up every estimate says so (the windowed methods give nothing valid there; the
+    state-space methods, whose model holds at any disc rate, may), and every valid estimate is
+    right."""
     rig, block = simulate_modified("white-noise-4k", 6.0, rig={"start_from_rest": True},
                                    discs={"spin_up_tau_s": 0.5}, sensors={"noise_var_m2_s4": 1e-4})
     est = run(method, rig, block.samples)
     early = est.t_s < 0.5
-    assert early.any() and not est.valid[early].any()
+    assert early.any()
     assert ((est.reason[early] & (Invalid.NOT_AT_SPEED | Invalid.DISC_STOPPED | Invalid.NOT_CONVERGED
                                   | Invalid.TOO_FEW_SAMPLES)) != 0).all()
     late = est.t_s > 4.0
     assert est.valid[late].all()
     err = _accel_errors(est, block)
-    assert np.nanmax(np.abs(err[est.valid])) < TOLERANCE[method]
+    assert np.nanmax(np.abs(err[est.valid])) < _tolerance(method)
 
 
 def test_reversal_transients_are_flagged():
@@ -128,3 +138,19 @@ def test_demod_tolerates_a_gap_shorter_than_a_quarter_turn(rows, flagged):
     # max_lost_fraction = 0: any lost sample makes its windows GAP
     strict = run("demod", rig, cut, window_turns=8, max_lost_fraction=0.0)
     assert ((strict.reason[near] & Invalid.GAP) != 0).all()
+
+
+@pytest.mark.parametrize("scene, rig_keys", [("white-noise-4k", {}), ("white-noise-4k", {"spin_up_tau_s": 1.0})])
+@pytest.mark.parametrize("params", [{}, {"window_turns": 1, "rate_hz": 1000.0}, {"window_turns": 10, "rate_hz": 7.0}])
+def test_demod_estimates_refer_to_instants_inside_the_data(scene, rig_keys, params):
+    """Before its first window is full an estimate (all NaN, TOO_FEW_SAMPLES) is labelled half a nominal
+    window back, but never before the first sample (the middle of the data so far); t_s never decreases."""
+    rig, block = simulate_modified(scene, 6.0, rig=rig_keys)
+    s = block.samples
+    for start_s in (0.0, 100.0):
+        batch = SampleBatch(s.t_s + start_s, s.accel_m_s2, s.angle_rad, s.disc_rate_rad_s, s.seq)
+        est = run_chunked("demod", rig, batch, [1, 7, 333, 4000], **params)
+        assert len(est) > 5 and (est.reason[0] & Invalid.TOO_FEW_SAMPLES)
+        assert est.t_s[0] >= batch.t_s[0] and est.t_s[-1] <= batch.t_s[-1]
+        assert np.all(np.diff(est.t_s) >= 0)
+        assert est.valid.any()

@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 RESULTS, SUMMARY, REAL_FLIGHT = "results.json", "summary.md", "real-flight.md"
-"""The documents `rig bench` writes (the charts are estimator.bench.charts.CHARTS)."""
+"""The documents `rig bench` writes (the charts are bench.charts.CHARTS)."""
 
 
 def _directory(path: Path, option: str) -> Path:
@@ -61,19 +61,19 @@ def run(args: argparse.Namespace) -> int:
     figures = _directory(args.figures, "--figures") if args.figures else out
     command = _command(args)
     if not args.overwrite:
-        from estimator.bench.charts import CHARTS
+        from bench.charts import CHARTS
 
         _refuse_earlier_run([out / REAL_FLIGHT] if args.real_flight else
                             [out / RESULTS, out / SUMMARY, *(figures / name for name in CHARTS)])
     if args.real_flight:
-        from estimator.bench.real_flight import write_real_flight
+        from bench.real_flight import write_real_flight
 
         path = write_real_flight(out, command, progress=not args.quiet)
         print(f"{path}: written")
         return 0
-    from estimator.bench.benchmark import run_bench, write_results
-    from estimator.bench.charts import write_charts
-    from estimator.bench.summary import summary_markdown
+    from bench.benchmark import run_bench, write_results
+    from bench.charts import write_charts
+    from bench.summary import summary_markdown
 
     records = run_bench(args.quick, progress=not args.quiet)
     write_results(records, out / RESULTS)

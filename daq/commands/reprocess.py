@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -10,7 +11,8 @@ from tqdm import tqdm
 
 from daq.calfile import calibration_json, load_for_rig, read_calibration
 from daq.layout import EstimatesWriter, LogReader
-from estimator import make_estimator, method_names, method_params
+from daq.logfiles import check_output
+from estimator import Inputs, make_estimator, method_names, method_params, method_spec
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
@@ -19,12 +21,13 @@ from rigcore.paths import check_input_file
 HELP = "run estimators over recorded logs; writes one estimates file per input"
 
 CHUNK_ROWS = 65536
+DEFAULT_METHOD = "smoother"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("inputs", nargs="+", type=Path, metavar="RUN.h5", help="input logs (never modified)")
     p.add_argument("--method", action="append", choices=method_names(), metavar="M",
-                   help=f"estimator, repeatable: {', '.join(method_names())} (default quarter-turn)")
+                   help=f"estimator, repeatable: {', '.join(method_names())} (default {DEFAULT_METHOD})")
     p.add_argument("--window-turns", type=int, metavar="K", help="window length in whole disc turns")
     p.add_argument("--rate", type=float, metavar="HZ", help="output rate of windowed methods")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -49,6 +52,14 @@ def _params(args: argparse.Namespace) -> dict:
             raise UserError("--rate must be positive")
         params["rate_hz"] = args.rate
     return params
+
+
+SOURCES = {Inputs.DISCS: "samples", Inputs.FIXED: "reference"}
+"""The log's accelerometer columns (`LogReader.iter_batches(accel_from=...)`) for each kind of input."""
+
+
+def _source(method: str) -> str:
+    return SOURCES[method_spec(method).inputs]
 
 
 def _for_method(method: str, params: dict) -> dict:
@@ -89,20 +100,24 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                    overwrite: bool = False, progress: bool = True, calibration: Path | None = None) -> dict[str, int]:
     """Stream `src` through each method into `dst`; returns estimates written per method. With
     `calibration` (a calibration file of the log's rig), the samples the estimators see are
-    calibrated (not the strapdown reference, which has no discs)."""
+    calibrated (not the fixed accelerometers of the reference, which have no discs). A damaged log
+    (a chunk whose checksum fails) is refused before any work."""
     counts = {m: 0 for m in methods}
     with LogReader(src) as log:
+        if log.warning:
+            print(f"rig reprocess: warning: {log.warning}", file=sys.stderr)
+        log.verify(progress=progress)
         rig = log.rig_info
         if rig is None:
             raise UserError(f"{src}: the log has no rig description (attribute 'rig')")
         cal = load_for_rig(calibration, rig) if calibration is not None else None
         est_rig = calibrated_rig_info(rig, cal) if cal is not None else rig
-        estimators = {m: make_estimator(m, rig if m == "strapdown" else est_rig, **_for_method(m, params))
+        estimators = {m: make_estimator(m, est_rig if _source(m) == "samples" else rig, **_for_method(m, params))
                       for m in methods}
         attrs = {"input": str(src), "methods": methods, "parameters": params, "rig": rig.to_dict()}
         if cal is not None:
             attrs["calibration"] = calibration_json(cal)
-        sources = {"reference" if m == "strapdown" else "samples" for m in methods}
+        sources = {_source(m) for m in methods}
         streams = {src_name: log.iter_batches(CHUNK_ROWS, accel_from=src_name) for src_name in sources}
         if cal is not None and "samples" in streams:
             streams["samples"] = (apply_calibration(b, cal) for b in streams["samples"])
@@ -112,7 +127,7 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
             for chunk in zip(*streams.values()):
                 batches = dict(zip(streams, chunk))
                 for method, est in estimators.items():
-                    e = est.update(batches["reference" if method == "strapdown" else "samples"])
+                    e = est.update(batches[_source(method)])
                     out.append(method, e)
                     counts[method] += len(e.t_s)
                 bar.update(len(chunk[0]))
@@ -120,6 +135,8 @@ def reprocess_file(src: Path, dst: Path, methods: list[str], params: dict, *,
                 e = est.finish()
                 out.append(method, e)
                 counts[method] += len(e.t_s)
+                for notice in est.notices:
+                    print(f"rig reprocess: {src.name}: {method}: {notice}", file=sys.stderr)
     return counts
 
 
@@ -130,15 +147,14 @@ def _job(item: tuple) -> tuple[Path, dict[str, int]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    methods = list(dict.fromkeys(args.method or ["quarter-turn"]))
+    methods = list(dict.fromkeys(args.method or [DEFAULT_METHOD]))
     params = _params(args)
     _check_params(methods, params)
     outputs = _outputs(args)
     _check_distinct(args.inputs, outputs)
     for src, dst in zip(args.inputs, outputs):
         check_input_file(src)
-        if dst.exists() and not args.overwrite:
-            raise UserError(f"{dst}: file exists (use --overwrite to replace it)")
+        check_output(dst, args.overwrite)
         if dst.resolve() == src.resolve():
             raise UserError(f"{dst}: the output would replace the input")
     if args.cal is not None:  # a bad file, or one of another rig, is refused before any work
