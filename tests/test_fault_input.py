@@ -176,7 +176,7 @@ def logs(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("logs")
     scene_file(d)
     for args in (["sim", "scene.toml", "-o", "run.h5"], ["sim", "scene.toml", "-o", "other.h5", "--seed", "2"],
-                 ["reprocess", "run.h5", "-o", "run.est.h5"]):
+                 ["reprocess", "run.h5", "--method", "quarter-turn", "-o", "run.est.h5"]):
         p, _ = rig(d, *args, "--quiet")
         assert p.returncode == 0, p.stderr
     (d / "qt.toml").write_text(tomli_w.dumps({**SCENE, "rig": {**SCENE["rig"], "sampling": "quarter-turn"}}))
@@ -280,7 +280,7 @@ def test_bench_does_not_replace_an_earlier_run_without_overwrite(tmp_path):
     probe(50, args, "`out/results.json` from an earlier run", p, unchanged(tmp_path, before))
 
 
-@pytest.mark.parametrize("name, words", [("run.est.h5", ["estimates quarter-turn:", "input     run.h5"]),
+@pytest.mark.parametrize("name, words", [("run.est.h5", ["estimates quarter-turn:", "/run.h5\n"]),
                                          ("qt.h5", ["quarter-turn sampling"])])
 def test_inspect_reads_estimates_files_and_quarter_turn_logs(logs, name, words):
     args = ["inspect", name]
