@@ -11,7 +11,10 @@ allows, the file closed complete, exit 1).
   session retries;
 - pty closed: `rig mock` ends (its pty and its `--link` name go away) and does not come back:
   after `--reconnect-s` the session stops, the file complete;
-- CAN: the rig leaves the (virtual) bus; the session notices the silence and reconnects."""
+- CAN: the rig leaves the (virtual) bus; the session notices the silence and reconnects;
+- overrun: a rig at 4000 rows/s on slcan (which carries a fraction of that) drops rows in its
+  transmit buffer and says TX_OVERRUN: the session records what came, counts the rest as gaps,
+  and exits 3 with a last line that says so."""
 from __future__ import annotations
 
 import signal
@@ -20,11 +23,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from acquire_support import AcquireProcess
+from acquire_support import AcquireProcess, link_args, rig_mock
 from daq.layout import LogReader
 from daq.session.runner import EXIT_LOSS
 from fault_support import (GUARD_S, RATE_RAD_S, Outcome, Probe, ResettingProxy, can_session, check_rows, events,
-                           fault_scene, free_tcp_port, report, report_probe)
+                           fault_scene, free_tcp_port, gap_rows, report, report_probe, rig_command, rig_env)
 from mock_hw.faults import FaultConfig
 from mock_support import RigMockProcess
 
@@ -248,3 +251,32 @@ def test_can_rig_leaving_the_bus_is_a_lost_link_and_a_reconnection(tmp_path):
         recovery=f"reconnected {again['after_s']:.2f} s after the link was given up; {switch_s:.2f} s host time "
                  "between the segments' batches (2 s of it the idle timeout that notices the silence)",
         extra={"wall_s": s.wall_s}))
+
+
+def test_a_rig_faster_than_its_slcan_link_overruns_and_the_session_exits_3_saying_so(scene, tmp_path):
+    """4000 rows/s (real time) through the emulated slcan adapter, whose python-can client reads a
+    byte per call: the rig's transmit buffer overflows. The rows that came are the Simulator's,
+    the ones the rig dropped between them are gaps, and the session is not a success."""
+    out = tmp_path / "run.h5"
+    with rig_mock(scene, tmp_path, "slcan", fast=False) as mock:
+        p = subprocess.run(rig_command("acquire", *link_args("slcan", mock.url), "--speed", str(RATE_RAD_S),
+                                       "--duration", "1", "-o", str(out), "--quiet"),
+                           env=rig_env(), capture_output=True, text=True, timeout=GUARD_S)
+        _, summary, _ = mock.stop()
+    assert p.returncode == EXIT_LOSS, p.stderr
+    assert summary["rows_overrun"] > 0 and summary["discs_stopped"]
+    last = p.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"{out}: LOSS: ") and "TX_OVERRUN" in last and "--max-loss 0" in last, p.stdout
+    with LogReader(out) as log:
+        assert log.complete
+        n = log.n_samples
+        check_rows(log, scene, can=True, counts=1.0)  # every stored row is true
+        stop = events(log, "stop")[-1]
+        assert stop["outcome"] == "completed" and stop["exit_status"] == EXIT_LOSS
+        assert 0 < stop["lost_rows"] == stop["lost_in_gaps"] == gap_rows(log) <= summary["rows_overrun"]
+        assert any("TX_OVERRUN" in e["message"] for e in events(log, "fault"))
+    assert f"LOSS: {stop['lost_rows']} of {n + stop['lost_rows']} rows lost" in last
+    report_probe(Probe(input="`rig acquire --can slcan:PTY` of a rig at 4000 rows/s (more than slcan carries)",
+                       outcome=f"exit {p.returncode}: {last.replace(str(out), 'run.h5')}",
+                       kept=f"{n} rows, all true; the {stop['lost_rows']} the rig dropped between them (TX_OVERRUN) "
+                            "counted as lost: gap events, stop event", order=71))
