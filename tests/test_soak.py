@@ -33,6 +33,7 @@ def test_thirty_seconds_at_full_rate_lose_nothing_and_do_not_grow(tmp_path):
         order=70, injected="3 discs at 4000 samples/s", detected=f"{r['gaps']} gaps, {r['rows_overrun']} overrun",
         samples_sent=r["rows_sent"], samples_stored=r["samples_in_file"],
         samples_lost=r["rows_sent"] - r["samples_in_file"],
-        recovery=f"resident memory of rig acquire {r['rss_after_warmup_mb']:.1f} MB after a {WARMUP_S:g} s warm-up, "
+        recovery=f"resident memory of rig acquire {r['rss_after_warmup_mb']:.1f} MB after a {WARMUP_S:g} s warm-up "
+                 f"from the recording's start, "
                  f"{r['rss_growth_mb']:+.2f} MB by the end (limit 10 MB)",
         extra={"wall_s": r["wall_s"]}))

@@ -3,8 +3,9 @@ subprocesses (three discs at 4000 samples/s, scenes/white-noise-4k.toml unless -
   - loss: samples in the file against the rows the emulator sent (must be equal: no gap, no
     overrun, no decoder error);
   - memory: resident set of the acquiring process, sampled every second (psutil); its growth
-    from the end of the warm-up to the end (median of the first and last five samples) must
-    stay under --rss-limit-mb (10 MB).
+    from the end of the warm-up (counted from the log's creation, after the process's start-up:
+    imports, the estimators' compilation, the rig's handshake, which a loaded machine slows) to
+    the end (median of the first and last five samples) must stay under --rss-limit-mb (10 MB).
 Prints the machine, the numbers and PASS/FAIL; exit status 0 on PASS. --json writes the numbers."""
 from __future__ import annotations
 
@@ -47,7 +48,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def record(scene: Path, rate: float, duration_s: float, tmp: Path) -> dict:
     """`rig mock` and `rig acquire` for duration_s, the acquiring process's resident set sampled
-    every SAMPLE_PERIOD_S; what the log holds and what the emulator says it sent."""
+    every SAMPLE_PERIOD_S (and when the log appeared: the recording's start); what the log holds
+    and what the emulator says it sent."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     log_path, fault_log = tmp / "soak.h5", tmp / "mock.json"
     mock = subprocess.Popen([sys.executable, "-m", "daq.cli", "mock", "--scene", str(scene), "--pty",
@@ -63,7 +65,10 @@ def record(scene: Path, rate: float, duration_s: float, tmp: Path) -> dict:
         proc = psutil.Process(acq.pid)
         t0 = time.monotonic()
         rss: list[tuple[float, int]] = []
+        started_s = None
         while acq.poll() is None:
+            if started_s is None and log_path.exists():
+                started_s = time.monotonic() - t0
             try:
                 rss.append((time.monotonic() - t0, proc.memory_info().rss))
             except psutil.NoSuchProcess:
@@ -84,7 +89,7 @@ def record(scene: Path, rate: float, duration_s: float, tmp: Path) -> dict:
         kinds = [e["kind"] for e in log.events()]
         stop = log.events()[-1] if kinds else {}
         complete = log.complete
-    return {"rss": rss, "wall_s": wall_s, "returncode": acq.returncode, "stderr": err, "summary": summary, "n": n,
+    return {"rss": rss, "started_s": started_s or 0.0, "wall_s": wall_s, "returncode": acq.returncode, "stderr": err, "summary": summary, "n": n,
             "seq": seq, "kinds": kinds, "stop": stop, "complete": complete, "file_mb": log_path.stat().st_size / 1e6}
 
 
@@ -105,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         r = record(args.scene, rate, duration_s, Path(tmp))
     rss, summary, n, seq, kinds = r["rss"], r["summary"], r["n"], r["seq"], r["kinds"]
 
-    after = [v for t, v in rss if t >= warmup_s]
+    after = [v for t, v in rss if t >= r["started_s"] + warmup_s]
     growth_mb = ((statistics.median(after[-WINDOW:]) - statistics.median(after[:WINDOW])) / 1e6
                  if len(after) >= 2 * WINDOW else float("nan"))
     peak_mb = max(v for _, v in rss) / 1e6 if rss else float("nan")
@@ -116,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows_overrun": summary["rows_overrun"], "gaps": kinds.count("gap"),
         "decoder_errors": kinds.count("decoder_error"), "consecutive": consecutive, "complete": r["complete"],
         "outcome": r["stop"].get("outcome"), "file_mb": r["file_mb"],
-        "rss_samples": len(rss), "rss_after_warmup_mb": statistics.median(after[:WINDOW]) / 1e6 if after else None,
+        "recording_from_s": r["started_s"], "rss_samples": len(rss), "rss_after_warmup_mb": statistics.median(after[:WINDOW]) / 1e6 if after else None,
         "rss_growth_mb": growth_mb, "rss_peak_mb": peak_mb, "rss_limit_mb": args.rss_limit_mb,
         "discs_stopped": summary["discs_stopped"],
     }
@@ -129,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
           f"file {r['file_mb']:.1f} MB")
     print(f"samples: {n} in the file, {summary['rows_sent']} sent by the rig, {summary['rows_overrun']} overrun, "
           f"{result['gaps']} gaps, {result['decoder_errors']} decoder errors: {'zero loss' if zero_loss else 'LOSS'}")
-    print(f"memory (resident, rig acquire): {result['rss_after_warmup_mb']:.1f} MB after warm-up, growth "
+    print(f"memory (resident, rig acquire): {result['rss_after_warmup_mb']:.1f} MB after a {warmup_s:g} s warm-up "
+          f"from the recording's start ({r['started_s']:.1f} s after the process's), growth "
           f"{growth_mb:+.2f} MB by the end (limit {args.rss_limit_mb:g} MB), peak {peak_mb:.1f} MB, {len(rss)} samples")
     print("PASS" if result["pass"] else "FAIL")
     if args.json:
