@@ -83,6 +83,10 @@ DISPATCH_S = 0.1
 reply or a FAULT status follows them): about 10 batches a second, not one per SAMPLES frame,
 so that a session spends its time on rows, not on wake-ups (docs/protocol.md, "Backends and
 threads")."""
+_HURRY = object()
+"""Queued to wake a command waiting for its reply once `hurry()` was called."""
+HURRY_WAIT_S = 0.2
+"""After `hurry()`, the longest wait for any reply (and a command is not sent again)."""
 STOP_QUIET_S = 0.25
 """After the rig acknowledges STOP_STREAM, rows still in flight (CAN sends its reply ahead of
 queued rows) are taken until none has come for this long."""
@@ -114,6 +118,8 @@ class Rig(ABC):
         self._fault_flags_seen = 0
         """Fault flags already reported as events since the last INFO (HELLO clears the rig's)."""
         self._hello_answered = False
+        self._heard = False
+        """Any frame came from the rig on this link."""
         self.events: list[RigEvent] = []
         self._events_taken = 0
         self._stats = RigStats()
@@ -127,6 +133,7 @@ class Rig(ABC):
         self._assembler: SampleAssembler | None = None
         self._streaming = False
         self._closing = threading.Event()
+        self._hurry = threading.Event()
         self._closed = False
         self._link_error: LinkError | None = None
         self._last_link_counters: dict[str, int] = {}
@@ -175,6 +182,8 @@ class Rig(ABC):
         if self._closed:
             return
         self._closed = True
+        if not self._heard:  # a rig that never answered is told once, and not waited for long
+            self.hurry()
         try:
             for msg in (SetSpeed((0.0, 0.0, 0.0)), StopStream()):
                 if self._link_error is not None:
@@ -246,11 +255,19 @@ class Rig(ABC):
         until the link has been quiet for STOP_QUIET_S after the rig's ACK)."""
         self._command(StopStream(), Ack)
         deadline = time.monotonic() + STOP_DRAIN_MAX_S
-        while self._streaming and time.monotonic() < deadline:
+        while self._streaming and not self._hurry.is_set() and time.monotonic() < deadline:
             self._rows_arrived.clear()
             if not self._rows_arrived.wait(STOP_QUIET_S):
                 break
         self._end_stream()
+
+    def hurry(self) -> None:
+        """Cut short what the caller waits for (a second Ctrl-C): from now on every command is
+        sent once and its reply awaited for at most HURRY_WAIT_S, and `stop_stream` does not wait
+        for rows still in flight. Safe from any thread."""
+        self._hurry.set()
+        self._replies.put(_HURRY)
+        self._rows_arrived.set()
 
     def heartbeat(self) -> None:
         """Send one HEARTBEAT (the rig replies STATUS, kept in `last_status`)."""
@@ -315,15 +332,19 @@ class Rig(ABC):
         with self._command_lock:
             while True:  # replies to earlier commands that timed out are stale now
                 try:
-                    self._replies.get_nowait()
-                    self._stats.stray_replies += 1
+                    if self._replies.get_nowait() is not _HURRY:
+                        self._stats.stray_replies += 1
                 except queue.Empty:
                     break
             with self._send_lock:
                 seq = self._next_seq()
+            started = time.monotonic()
             for attempt in range(self.retries + 1):
                 if self._link_error is not None:
                     raise self._link_error
+                if attempt and self._hurry.is_set():
+                    raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {HURRY_WAIT_S} s "
+                                    "(not sent again: the stop is urgent)")
                 if attempt:
                     self._stats.retries += 1
                     self._event("retry", f"{msg.TYPE.name} seq {seq}: no reply within {self.reply_timeout_s} s")
@@ -337,15 +358,20 @@ class Rig(ABC):
                 if not isinstance(reply, reply_type):
                     raise LinkError(f"{self.name}: {msg.TYPE.name} answered with {reply.TYPE.name}")
                 return reply
-            raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s")
+            raise LinkError(f"{self.name}: no reply to {msg.TYPE.name} within {self.reply_timeout_s} s, sent "
+                            f"{self.retries + 1} time{'s' if self.retries else ''} ({time.monotonic() - started:.1f} s "
+                            "in all): is the rig connected, powered and on this port?")
 
     def _await_reply(self, seq: int):
-        deadline = time.monotonic() + self.reply_timeout_s
+        deadline = time.monotonic() + (HURRY_WAIT_S if self._hurry.is_set() else self.reply_timeout_s)
         while (left := deadline - time.monotonic()) > 0:
             try:
                 reply = self._replies.get(timeout=left)
             except queue.Empty:
                 return None
+            if reply is _HURRY:
+                deadline = min(deadline, time.monotonic() + HURRY_WAIT_S)
+                continue
             if reply is _END:
                 raise self._link_error
             if reply.ack_seq == seq:
@@ -388,6 +414,8 @@ class Rig(ABC):
                     self._batches.put(_END)
                 return
             self._check_link_counters()
+            if frames:
+                self._heard = True
             for f in frames:
                 if isinstance(f.msg, Samples):
                     if not held:

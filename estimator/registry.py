@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 from dataclasses import dataclass
 
 from rigcore.riginfo import RigInfo
@@ -77,4 +78,18 @@ def make_params(name: str, **params):
 
 def make_estimator(name: str, rig: RigInfo, **params) -> Estimator:
     """A new estimator `name` for a rig; parameters as typed values or strings (from a command line)."""
-    return method_spec(name).estimator(rig, make_params(name, **params))
+    p = make_params(name, **params)
+    _check_output_rate(name, rig, getattr(p, "rate_hz", None))
+    return method_spec(name).estimator(rig, p)
+
+
+def _check_output_rate(name: str, rig: RigInfo, rate_hz: float | None) -> None:
+    """More estimates per second than samples would repeat each estimate (and a rate of 1e12
+    would try to allocate terabytes): at most the rig's sample rate (quarter-turn sampling:
+    four samples per turn of the reference disc at its fastest)."""
+    if rate_hz is None:
+        return
+    limit = rig.odr_hz if rig.odr_hz > 0 else 4.0 * rig.max_rate_rad_s / (2.0 * math.pi)
+    if rate_hz > limit:
+        raise EstimatorParamError(f"estimator {name!r}: parameter rate_hz={rate_hz:g}: more estimates than "
+                                  f"samples: must be <= the rig's {limit:g} samples/s")

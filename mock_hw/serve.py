@@ -6,11 +6,12 @@ import threading
 from typing import Callable
 
 from mock_hw.model import Simulator
-from wire.links import LinkKind, link_kind, resolve
+from wire.links import CAN, LinkKind, link_kind, resolve
 
 from .emulator import Emulator, EmulatorConfig
 from .transports.base import Transport
 from .wire import Wire
+from .wire_limits import check_fits_wire
 
 
 def make_transport(kind: str | LinkKind, address: str | None = None) -> tuple[Transport, Callable[[], Wire]]:
@@ -32,9 +33,13 @@ def make_transport(kind: str | LinkKind, address: str | None = None) -> tuple[Tr
 def make_emulator(scene, kind: str | LinkKind, address: str | None = None, config: EmulatorConfig = EmulatorConfig(),
                   *, unbounded: bool = False, on_new_url: Callable[[str], None] = lambda url: None) -> Emulator:
     """A ready emulator of `scene` on a new transport of `kind` (see make_transport).
-    `unbounded`: the model runs past the scene's duration (otherwise the stream ends there)."""
-    transport, wire = make_transport(kind, address)
-    return Emulator(Simulator(scene, unbounded=unbounded), scene, transport, wire, config, on_new_url=on_new_url)
+    `unbounded`: the model runs past the scene's duration (otherwise the stream ends there).
+    SceneError if the link cannot carry what the scene's rig reports or streams."""
+    link = link_kind(kind) if isinstance(kind, str) else kind
+    sim = Simulator(scene, unbounded=unbounded)
+    check_fits_wire(scene, sim.rig_info(), can=link.carrier is CAN)
+    transport, wire = make_transport(link, address)
+    return Emulator(sim, scene, transport, wire, config, on_new_url=on_new_url)
 
 
 class EmulatorThread:

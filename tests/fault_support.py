@@ -25,6 +25,7 @@ import pytest
 
 from daq.cli import main
 from daq.layout import LogReader
+from daq.session.runner import EXIT_LOSS
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig
 from mock_hw.model import Simulator, load_scene
@@ -236,6 +237,17 @@ def check_rows(log: LogReader, scene: Path, boots: dict[int, tuple[int, float]] 
     return int(mine.sum())
 
 
+def lost_and_said_so(s: Session, *words: str) -> str:
+    """The session lost rows, so it exits EXIT_LOSS (more than the default --max-loss 0) and its
+    last line says what was lost, with `words` (the evidence); returns that line."""
+    assert s.rc == EXIT_LOSS, s.stderr
+    last = s.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"{s.log}: LOSS: "), s.stdout
+    for w in words:
+        assert w in last, last
+    return last
+
+
 def events(log: LogReader, kind: str) -> list[dict]:
     return [e for e in log.events() if e["kind"] == kind]
 
@@ -291,8 +303,30 @@ class Outcome:
 
 def report(outcome: Outcome) -> None:
     """Keep `outcome` for the report when $RIG_RELIABILITY_OUT names a folder (else nothing)."""
+    _keep(f"{outcome.order:03d}-{outcome.fault}-{outcome.link}", asdict(outcome))
+
+
+@dataclass
+class Probe:
+    """One hostile input tried with the commands alone, for docs/reliability.md's probe table:
+    what was given, what came of it (exit status and the line printed), what became of the data.
+    Every field is made from the run, not typed in."""
+
+    input: str
+    outcome: str
+    kept: str
+    order: int = 0
+    """Row order in the report."""
+
+
+def report_probe(probe: Probe) -> None:
+    """Keep `probe` for the report when $RIG_RELIABILITY_OUT names a folder (else nothing)."""
+    _keep(f"probe-{probe.order:03d}-{probe.input[:60]}", {"probe": asdict(probe)})
+
+
+def _keep(name: str, record: dict) -> None:
     folder = os.environ.get(REPORT_ENV)
     if not folder:
         return
-    name = re.sub(r"[^\w.-]+", "_", f"{outcome.order:03d}-{outcome.fault}-{outcome.link}")
-    (Path(folder) / f"{name}.json").write_text(json.dumps(asdict(outcome), indent=1))
+    file_name = re.sub(r"[^\w.-]+", "_", name) + ".json"
+    (Path(folder) / file_name).write_text(json.dumps(record, indent=1))

@@ -1,9 +1,10 @@
 """A full disk during a session: `rig acquire` under a file size limit (RLIMIT_FSIZE, set in the
 child before it runs; SIGXFSZ ignored so a write beyond it fails instead of killing it). The
 log stops taking rows before HDF5 would meet the failed write (it does not survive one), the
-session says why (one line, exit 1), the discs are commanded to stop, and the file is closed
-complete and readable, holding every row written up to then; the free-space side of the check
-is shown with a file system reporting little room."""
+session says why (its summary line, and the loss line if rows were taken but not written;
+exit 1), the discs are commanded to stop, and the file is closed complete and readable, holding
+every row written up to then; the free-space side of the check is shown with a file system
+reporting little room."""
 from __future__ import annotations
 
 import os
@@ -52,7 +53,7 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
             mock.proc.kill()
     assert acq.returncode == 1, acq.stderr
     assert acq.stderr == ""  # no traceback, no HDF5 error stack
-    (line,) = acq.stdout.strip().splitlines()
+    line, *loss = acq.stdout.strip().splitlines()
     assert "disk_full" in line and "no room left for the log" in line and str(out) in line
     written = int(re.search(r"writing stopped after (\d+) samples", line)[1])
     assert host_stopped_discs(summary), summary["events"][-3:]
@@ -67,12 +68,20 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
         assert stop["outcome"] == "disk_full" and stop["samples"] == n
         assert n + stop["rows_not_written"] <= summary["rows_sent"]
         not_written = stop["rows_not_written"]
+        assert stop["lost_rows"] == not_written
+        # rows taken but not written are lost, and said so (there may be none: the limit can fall
+        # between two flushes with nothing pending)
+        assert bool(loss) == (not_written > 0)
+        for verdict in loss:
+            assert verdict.startswith(f"{out}: LOSS: {not_written} of {n + not_written} rows lost")
+            assert f"{not_written} not written (no room" in verdict
     size = out.stat().st_size
     report(Outcome(
         fault=f"disk full (file size limit {LIMIT_BYTES >> 20} MiB)", link="serial (pty)", order=60,
         injected=f"RLIMIT_FSIZE {LIMIT_BYTES} bytes on rig acquire",
         detected=f"writing stopped {(LIMIT_BYTES - size) / 2**20:.1f} MiB short of the limit (the next flush would "
-                 "not have fitted with the reserve): 'disk_full' outcome, one line, exit 1",
+                 "not have fitted with the reserve): 'disk_full' outcome, exit 1; "
+                 + ("the summary line and the loss line" if not_written else "the summary line"),
         samples_sent=summary["rows_sent"], samples_stored=n, samples_lost=summary["rows_sent"] - n,
         recovery=f"none (needs room): discs stopped, file closed complete at {size} bytes; "
                  f"{not_written} rows received after the last write not stored",

@@ -1,8 +1,9 @@
 """Runs the reliability suite (tests/test_fault_*.py, tests/test_soak.py, tests/test_fuzz_*.py,
 tests/test_data_safety.py) with pytest -n 2; every fault scenario writes its numbers (what the
 emulator injected, what the session detected, samples sent / stored / lost, time to recover)
-to a folder, and this tool turns them into docs/reliability.md with the command, the machine
-and the suite's results. With --soak-minutes M it also runs `scripts/soak --minutes M` and
+and every probe of hostile input its row (the command, its exit status and line, the data
+kept) to a folder, and this tool turns them into docs/reliability.md with the command, the
+machine and the suite's results. With --soak-minutes M it also runs `scripts/soak --minutes M` and
 reports it. Nothing in the document is typed in: every number comes from the run.
 Exit status: pytest's (the document is written either way and says what failed)."""
 from __future__ import annotations
@@ -106,7 +107,7 @@ def soak_section(minutes: float, soak: dict) -> list[str]:
         f"{soak['rows_overrun']} overrun, {soak['gaps']} gaps, {soak['decoder_errors']} decoder errors: "
         f"{'zero loss' if soak['zero_loss'] else 'LOSS'};",
         f"- resident memory of `rig acquire`: {soak['rss_after_warmup_mb']:.1f} MB after a {soak['warmup_s']:g} s "
-        f"warm-up, {soak['rss_growth_mb']:+.2f} MB by the end (limit {soak['rss_limit_mb']:g} MB), peak "
+        f"warm-up from the recording's start, {soak['rss_growth_mb']:+.2f} MB by the end (limit {soak['rss_limit_mb']:g} MB), peak "
         f"{soak['rss_peak_mb']:.1f} MB ({soak['rss_samples']} samples, one a second);",
         f"- {'PASS' if soak['pass'] else 'FAIL'}.",
     ]
@@ -135,8 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         suite_s = time.monotonic() - t0
         tail = [line for line in pytest.stdout.strip().splitlines() if line.strip()][-1:] or ["(no pytest output)"]
         print(pytest.stdout[-3000:])
-        outcomes = sorted((json.loads(f.read_text()) for f in outcomes_dir.glob("*.json")),
-                          key=lambda o: (o["order"], o["link"]))
+        records = [json.loads(f.read_text()) for f in outcomes_dir.glob("*.json")]
+        outcomes = sorted((r for r in records if "probe" not in r), key=lambda o: (o["order"], o["link"]))
+        probes = sorted((r["probe"] for r in records if "probe" in r), key=lambda o: (o["order"], o["input"]))
         per_file, failed_tests = per_file_results(junit)
         soak = run_soak(args.soak_minutes, tmp) if args.soak_minutes > 0 else None
 
@@ -173,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         for fault, link, extra in notes:
             lines.append(f"- {fault}, {link}: {', '.join(detail(k, v) for k, v in extra.items())}")
     lines += ["", "What each scenario asserts is in its test's docstring (`tests/test_fault_*.py`)."]
+    lines += probe_section(probes)
     if soak is not None:
         lines += soak_section(args.soak_minutes, soak)
     lines += ["", "## The suite's files", "", "| file | passed | failed | skipped | time (s) |",
@@ -184,8 +187,25 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["", "Failed in this run:", ""] + [f"- `{t}`" for t in failed_tests]
     lines += ["", *CLOSING_NOTE, ""]
     args.output.write_text("\n".join(lines))
-    print(f"wrote {args.output} ({len(outcomes)} scenarios)")
+    print(f"wrote {args.output} ({len(outcomes)} scenarios, {len(probes)} probes)")
     return pytest.returncode
+
+
+def probe_section(probes: list[dict]) -> list[str]:
+    """The probes of hostile input, signals and loss: one row each, as the tests ran them."""
+    lines = [
+        "",
+        "## Probes: hostile input, signals, loss",
+        "",
+        "Each row is one command run as a user would (`tests/test_fault_input.py`, `tests/test_fault_signals.py`,",
+        "`tests/test_fault_link.py`): what was given, its exit status and the line it printed (the last line:",
+        "stderr for an error, else stdout), and what became of the data, each checked by the test that ran it.",
+        "`rig acquire`'s exit statuses are in docs/acquisition.md, \"Exit statuses\".",
+        "",
+        "| input | outcome | data kept |",
+        "|---|---|---|",
+    ]
+    return lines + [f"| {cell(o['input'])} | {cell(o['outcome'])} | {cell(o['kept'])} |" for o in probes]
 
 
 if __name__ == "__main__":

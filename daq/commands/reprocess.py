@@ -18,6 +18,7 @@ from estimator import Inputs, make_estimator, make_params, method_names, method_
 from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
 from rigcore.errors import UserError
+from rigcore.paths import check_input_file
 
 HELP = "run estimators over recorded logs; writes one estimates file per input"
 
@@ -88,6 +89,16 @@ def _outputs(args: argparse.Namespace) -> list[Path]:
     if not args.output.is_dir():
         raise UserError(f"{args.output}: with several inputs, -o must be an existing directory")
     return [args.output / (p.stem + ".est.h5") for p in args.inputs]
+
+
+def _check_distinct(inputs: list[Path], outputs: list[Path]) -> None:
+    """Two inputs must not share an output (a/run.h5 and b/run.h5 into one folder)."""
+    first: dict[Path, Path] = {}
+    for src, dst in zip(inputs, outputs):
+        other = first.setdefault(dst.resolve(), src)
+        if other is not src:
+            raise UserError(f"{other} and {src} would both be written to {dst}: reprocess them into different "
+                            "folders, or one at a time with -o FILE")
 
 
 def _warn(message: str) -> None:
@@ -176,9 +187,9 @@ def run(args: argparse.Namespace) -> int:
     params = _params(args)
     _check_params(methods, params)
     outputs = _outputs(args)
+    _check_distinct(args.inputs, outputs)
     for src, dst in zip(args.inputs, outputs):
-        if not src.is_file():
-            raise UserError(f"{src}: no such file")
+        check_input_file(src)
         check_output(dst, args.overwrite)
         if dst.resolve() == src.resolve():
             raise UserError(f"{dst}: the output would replace the input")

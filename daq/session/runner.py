@@ -25,6 +25,7 @@ from .book import StreamBook
 from .canlog import CanFrameLog
 from .display import Status, StatusDisplay, format_estimate
 from .live_estimates import warm_up
+from .loss import NOT_LOSSES, Loss
 from .options import SessionError, SessionSettings
 from .recorder import Recorder
 from .signals import StopRequest
@@ -36,7 +37,9 @@ RECONNECT_MAX_DELAY_S = 2.0
 SESSION_EVENT_KINDS = {"gap", "reboot", "link_lost"}
 """Driver event kinds the session derives itself (from the rows, or from the exception)."""
 
-EXIT_COMPLETED, EXIT_ENDED_EARLY = 0, 1
+EXIT_COMPLETED, EXIT_ENDED_EARLY, EXIT_LOSS = 0, 1, 3
+"""The exit statuses of a session that ran (docs/acquisition.md, "Exit statuses"); a user
+mistake is 2 (the `rig` command), a signal 128 + its number."""
 
 
 class SpinUpTimeout(UserError):
@@ -63,12 +66,20 @@ class Outcome:
     gaps: int
     lost_rows: int
     path: Path
+    loss: Loss | None = None
+    max_loss: float = 0.0
     notices: tuple[str, ...] = ()
     """The live estimators' one-line messages about the run (e.g. why there is no rate)."""
 
     def summary(self) -> str:
         return (f"{self.path}: {self.samples} samples, {self.recorded_s:.2f} s at speed, {self.gaps} gaps "
                 f"({self.lost_rows} samples lost); {self.status}: {self.reason}")
+
+    def loss_line(self) -> str | None:
+        """What was lost and why, if more than --max-loss was."""
+        if self.loss is None or not self.loss.exceeds(self.max_loss):
+            return None
+        return self.loss.line(self.path, self.max_loss)
 
 
 def check_writable(path: Path, option: str, overwrite: bool) -> None:
@@ -118,6 +129,16 @@ class Session:
         self._last_tick = self._t0
         self._phase = "spin-up"
         self._last_rates: tuple[float, float, float] | None = None
+        self._decoder_drops: dict[str, int] = {}
+        """Frames dropped by the decoders of every link of the session, by counter."""
+        self._overrun_reported = False
+        stop.on_urgent(self._hurry)
+
+    def _hurry(self) -> None:
+        """A second signal: the rig's waits are cut short (called from the signal watcher)."""
+        rig = self._rig
+        if rig is not None:
+            rig.hurry()
 
     # --- the whole session ----------------------------------------------------------------
     def run(self) -> Outcome:
@@ -135,7 +156,7 @@ class Session:
             check_writable(s.can_log, "--can-log", s.overwrite)
             self._can_log = CanFrameLog(s.can_log, overwrite=s.overwrite)
         try:
-            rig = self._open()
+            rig = self._rig = self._open()
             try:
                 info = rig.identify()
                 self._info = info
@@ -166,7 +187,10 @@ class Session:
                 kwargs["bitrate"] = self.s.bitrate
             if self._can_log is not None:
                 kwargs["frame_listener"] = self._can_log
-        return open_rig(self.s.link, **kwargs)
+        rig = open_rig(self.s.link, **kwargs)
+        if self.stop.urgent.is_set():
+            rig.hurry()
+        return rig
 
     def _run_recording(self, rig: Rig) -> Outcome:
         rec = self._recorder
@@ -191,10 +215,15 @@ class Session:
         self._close_rig()
         self._phase = status
         self.display.close(self._status())
-        outcome = Outcome(status, reason, self._exit_code(status), rec.n_samples, self.book.recorded_s,
-                          self.book.gaps, self.book.lost_rows, self.s.output)
+        book = self.book
+        loss = Loss(rec.n_samples, book.gaps - book.reconnect_gaps, book.lost_rows - book.reconnect_lost_rows,
+                    book.reconnect_gaps, book.reconnect_lost_rows, rec.rows_not_written if rec.failure else 0,
+                    dict(self._decoder_drops), self._overrun_reported)
+        outcome = Outcome(status, reason, self._exit_code(status, loss), rec.n_samples, book.recorded_s,
+                          book.gaps, loss.lost_rows, self.s.output, loss, self.s.max_loss)
         detail = {"outcome": status, "reason": reason, "samples": outcome.samples,
-                  "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows}
+                  "recorded_s": outcome.recorded_s, "gaps": outcome.gaps, "lost_rows": outcome.lost_rows,
+                  **loss.detail(), "max_loss": self.s.max_loss, "exit_status": outcome.exit_code}
         if rec.failure is not None:
             detail["rows_not_written"] = rec.rows_not_written
         if self._can_log is not None:
@@ -206,12 +235,12 @@ class Session:
         rec.close()
         return dataclasses.replace(outcome, notices=tuple(rec.notices))
 
-    def _exit_code(self, status: str) -> int:
-        if status == "completed":
-            return EXIT_COMPLETED
+    def _exit_code(self, status: str, loss: Loss) -> int:
         if status == "interrupted":
             return 128 + (self.stop.signal_number or 2)
-        return EXIT_ENDED_EARLY
+        if status != "completed":
+            return EXIT_ENDED_EARLY
+        return EXIT_LOSS if loss.exceeds(self.s.max_loss) else EXIT_COMPLETED
 
     def _close_rig(self) -> None:
         """Discs to 0 and stream off (the driver's close), then its last events into the log."""
@@ -223,6 +252,9 @@ class Session:
             rig.close()
         finally:
             self._forward_driver_events(rig)
+            for k, v in rig.stats.link.items():
+                if k not in NOT_LOSSES:
+                    self._decoder_drops[k] = self._decoder_drops.get(k, 0) + int(v)
 
     # --- streams and reconnection ---------------------------------------------------------
     def _record_with_reconnects(self) -> tuple[str, str]:
@@ -299,8 +331,10 @@ class Session:
                     ending = self._control(rig)
                     if ending is not None:
                         self._phase = "stopping"
-                        rig.stop_stream()
-                        rec.event("stream_stop", book.last_t_s, reason=ending[1])
+                        try:
+                            rig.stop_stream()
+                        finally:  # asked for, even if the rig did not acknowledge it
+                            rec.event("stream_stop", book.last_t_s, reason=ending[1])
                 self._tick()
         except LinkError as exc:
             if ending is None:
@@ -376,6 +410,8 @@ class Session:
             if e.kind in SESSION_EVENT_KINDS:
                 continue
             kind = "watchdog" if e.kind == "fault" and "WATCHDOG" in e.detail else e.kind
+            if kind == "fault" and "TX_OVERRUN" in e.detail:
+                self._overrun_reported = True
             self._recorder.event(kind, math.nan, e.host_time_s, message=e.detail, source="driver")
             if kind in ("fault", "watchdog"):
                 self.display.message(f"rig fault: {e.detail}")
