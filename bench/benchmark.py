@@ -1,5 +1,6 @@
 """`rig bench`: every configuration on the standard scenes; throughput, latency (group delay and
-settling after a 1 m/s^2 step) and accuracy (RMS error, ratio to the Cramer-Rao bound)."""
+settling after a 1 m/s^2 step added to the scene's motion) and accuracy (RMS error, ratio to the
+Cramer-Rao bound)."""
 from __future__ import annotations
 
 import json
@@ -13,7 +14,7 @@ from .configs import Config, bench_configs
 from .machine import machine_info
 from .metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s, span_s, step_response
 from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up, yardstick_rows_per_s
-from .scenes import STEP_AT_S, SimRun, build_scene, simulate, step_run
+from .scenes import SimRun, StepTest, build_scene, simulate, step_test
 
 BENCH_SCENES = ("white-noise-4k", "quadcopter", "paper-table1")
 QUICK_DURATION_S = {"white-noise-4k": 10.0, "quadcopter": 12.0, "paper-table1": 20.0}
@@ -41,14 +42,18 @@ def sampling_key(run: SimRun) -> str:
     return "quarter-turn" if run.scene.rig.quarter_turn else "fixed"
 
 
-def latency(cfg: Config, step: SimRun) -> tuple[float, float]:
-    """(group delay, settling time) of cfg on a step scene."""
-    fine = FINE_ROWS[sampling_key(step)]
-    out = run_scheduled(cfg, step, [(STEP_AT_S - 0.05, fine), (STEP_AT_S + 1.5, 32 * fine)])
-    t_av, resp = step_response(out, step)
+def latency(cfg: Config, test: StepTest) -> tuple[float, float]:
+    """(group delay, settling time) of cfg on a step test: both runs fed in small chunks around
+    the step, each estimate timed when update() returns it (NaN for a method that returns
+    everything at finish())."""
+    fine = FINE_ROWS[sampling_key(test.background)]
+    schedule = [(test.at_s - 0.05, fine), (test.at_s + 1.5, 32 * fine)]
+    t_av, resp = step_response(run_scheduled(cfg, test.background, schedule),
+                               run_scheduled(cfg, test.stepped, schedule))
     # the chunk that returned an estimate ended up to fine - 1 rows after it became available
-    t_av = t_av - 0.5 * (fine - 1) / (step.rig.odr_hz or math.inf)
-    return group_delay_s(t_av, resp, step.duration_s), settling_s(t_av, resp)
+    t_av = t_av - 0.5 * (fine - 1) / (test.background.rig.odr_hz or math.inf)
+    return (group_delay_s(t_av, resp, test.duration_s, step_at_s=test.at_s),
+            settling_s(t_av, resp, step_at_s=test.at_s))
 
 
 def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: int, machine: dict) -> dict:
@@ -86,23 +91,23 @@ def run_bench(quick: bool = False, *, progress: bool = True) -> list[dict]:
     """All records of the benchmark (one per configuration and scene)."""
     p = plan(quick)
     machine = dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(p.repeats))
-    runs = [simulate(name, build_scene(name, {"duration_s": QUICK_DURATION_S[name]} if quick else None))
-            for name in BENCH_SCENES]
-    steps = {"fixed": step_run(4000.0), "quarter-turn": step_run("quarter-turn")}
+    scenes = {name: build_scene(name) for name in BENCH_SCENES}
+    runs = [simulate(name, build_scene(name, {"duration_s": QUICK_DURATION_S[name]}) if quick else scene)
+            for name, scene in scenes.items()]
+    tests = {name: step_test(name, scene) for name, scene in scenes.items()}
     records = []
     with tqdm(total=len(p.configs) * len(runs), unit="run", desc="rig bench", disable=None if progress else True) as bar:
         for cfg in p.configs:
             warm_up(cfg, runs[0])
-            lat = {key: latency(cfg, step) for key, step in steps.items()}
             for run in runs:
                 bar.set_postfix_str(f"{cfg.label} on {run.name}")
-                records.append(record(cfg, run, *lat[sampling_key(run)], p.repeats, machine))
+                records.append(record(cfg, run, *latency(cfg, tests[run.name]), p.repeats, machine))
                 bar.update()
     return records
 
 
-def write_results(records: list[dict], path: Path) -> None:
-    """results.json: the list of records (NaN written as null)."""
+def write_results(results, path: Path) -> None:
+    """results.json (NaN written as null)."""
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return None
@@ -111,4 +116,4 @@ def write_results(records: list[dict], path: Path) -> None:
         if isinstance(v, list):
             return [clean(x) for x in v]
         return v
-    path.write_text(json.dumps([clean(r) for r in records], indent=1) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(clean(results), indent=1) + "\n", encoding="utf-8")

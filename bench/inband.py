@@ -6,9 +6,10 @@ low-passed below w / (4 pi) (8 Hz at 100 rad/s), with truth and estimate filtere
 estimate is neither credited nor blamed for content it cannot carry.
 
 How: each method's valid estimates are split into runs at every gap longer than a few of its
-output intervals; each run is interpolated onto a common 200 Hz grid, its error against the truth
-there is filtered with a zero-phase 4th-order Butterworth low-pass at the band edge, and the first
-and last EDGE_S of each run (the filter's start-up) are dropped. Two methods are compared on the
+output intervals; each run is interpolated onto a common 200 Hz lattice over its whole span, its
+error against the truth there is filtered with a zero-phase 4th-order Butterworth low-pass at the
+band edge, and scored on the grid (from the warm-up to a second before the end) except the first
+and last EDGE_S of each run (the filter's start-up). Two methods are compared on the
 grid points where both have a filtered error, so a method gains nothing by leaving hard stretches
 out: what it leaves out is left out of the other's score too, and the shared coverage says how
 much that was.
@@ -51,19 +52,19 @@ def filtered_error(run: SimRun, t_s: np.ndarray, accel: np.ndarray, valid: np.nd
         return out
     step = float(np.median(np.diff(tv)))
     breaks = np.flatnonzero(np.diff(tv) > max(3.0 * step, 0.03)) + 1
-    sos = butter(ORDER, fc_hz, fs=1.0 / (at[1] - at[0]), output="sos")
+    dt = at[1] - at[0]
+    sos = butter(ORDER, fc_hz, fs=1.0 / dt, output="sos")
     for a, b in zip(np.r_[0, breaks], np.r_[breaks, len(tv)]):
         t0, t1 = tv[a], tv[b - 1]
-        inside = np.flatnonzero((at >= t0) & (at <= t1))
-        if b - a < 4 or t1 - t0 < 2 * EDGE_S + 0.1 or len(inside) <= 3 * (2 * ORDER + 1):
+        inside = np.flatnonzero((at >= t0 + EDGE_S) & (at <= t1 - EDGE_S))
+        # filtered over the whole run on the grid's lattice: the grid's own ends are not the filter's
+        k0, k1 = math.ceil((t0 - at[0]) / dt), math.floor((t1 - at[0]) / dt)
+        if b - a < 4 or t1 - t0 < 2 * EDGE_S + 0.1 or len(inside) == 0 or k1 - k0 < 3 * (2 * ORDER + 1):
             continue
-        g = at[inside]
+        g = at[0] + dt * np.arange(k0, k1 + 1)
         err = np.column_stack([np.interp(g, tv[a:b], av[a:b, i]) for i in range(3)]) - run.truth_accel_m_s2(g)
-        lp = sosfiltfilt(sos, err, axis=0)
-        keep = (g >= t0 + EDGE_S) & (g <= t1 - EDGE_S)
-        out[inside[keep]] = lp[keep]
+        out[inside] = sosfiltfilt(sos, err, axis=0)[inside - k0]
     return out
-
 
 @dataclass(frozen=True)
 class InBand:

@@ -68,44 +68,53 @@ def crb_m2_s4(cfg: Config, run: SimRun, group_delay_s: float) -> float:
     return float(np.mean(per_axis))
 
 
-def step_response(out, run: SimRun) -> tuple[np.ndarray, np.ndarray]:
-    """(availability times, normalised response (M, 3)) of the valid estimates, in time order.
-
-    Response = (estimate - value before the step) / step, per body axis, so 0 before and 1 after.
-    """
-    e, t_av = out.estimates, out.available_s
-    ok = e.valid & np.isfinite(e.accel_m_s2).all(axis=1) & np.isfinite(t_av)
-    t_av, a = t_av[ok], e.accel_m_s2[ok]
-    before = run.truth_accel_m_s2(np.array([0.5 * STEP_AT_S]))[0]
+def step_response(background, stepped) -> tuple[np.ndarray, np.ndarray]:
+    """(availability times, normalised response (M, 3)) of a method on a step test, in time order:
+    (its estimate on the stepped run - its estimate at the same instant on the background) / step,
+    per body axis, so 0 before the step and 1 after; where both estimates are valid."""
+    a, b = background.estimates, stepped.estimates
+    if np.array_equal(a.t_s, b.t_s):
+        ia = ib = np.arange(len(a.t_s))
+    else:  # instants that depend on the readings: the ones both runs have
+        _, ia, ib = np.intersect1d(a.t_s, b.t_s, return_indices=True)
+    ok = (a.valid[ia] & b.valid[ib] & np.isfinite(a.accel_m_s2[ia]).all(axis=1)
+          & np.isfinite(b.accel_m_s2[ib]).all(axis=1) & np.isfinite(stepped.available_s[ib]))
+    ia, ib = ia[ok], ib[ok]
+    t_av = stepped.available_s[ib]
     order = np.argsort(t_av, kind="stable")
-    return t_av[order], (a[order] - before) / STEP_M_S2
+    return t_av[order], ((b.accel_m_s2[ib] - a.accel_m_s2[ia]) / STEP_M_S2)[order]
 
 
-def group_delay_s(t_av: np.ndarray, resp: np.ndarray, t_end_s: float, final_s: float = 1.0) -> float:
+def group_delay_s(t_av: np.ndarray, resp: np.ndarray, t_end_s: float, final_s: float = 1.0,
+                  step_at_s: float = STEP_AT_S) -> float:
     """Centroid of the impulse response: the integral of (g - step response) / g after the step,
     g the final value (mean over the last final_s, at most the second half of the record after the
     step), with the output held between estimates (what a
-    consumer of the stream sees). Mean over the axes; NaN without estimates on both sides."""
-    after = t_av >= STEP_AT_S
-    if not np.any(after) or not np.any(t_av < STEP_AT_S):
+    consumer of the stream sees). Mean over the axes; NaN without estimates on both sides of the
+    step and in the final span."""
+    after = t_av >= step_at_s
+    if not np.any(after) or not np.any(t_av < step_at_s):
         return math.nan
-    final_s = min(final_s, 0.5 * (t_end_s - STEP_AT_S))  # never reach back into the transient
-    final = np.mean(resp[t_av >= t_end_s - final_s], axis=0)
-    knots = np.concatenate([[STEP_AT_S], t_av[after], [t_end_s]])
+    final_s = min(final_s, 0.5 * (t_end_s - step_at_s))  # never reach back into the transient
+    settled = t_av >= t_end_s - final_s
+    if not np.any(settled):
+        return math.nan
+    final = np.mean(resp[settled], axis=0)
+    knots = np.concatenate([[step_at_s], t_av[after], [t_end_s]])
     held = np.vstack([resp[~after][-1:], resp[after]])  # until the first estimate after the step
     widths = np.diff(knots)[:, None]
     return float(np.mean(np.sum((final - held) * widths, axis=0) / final))
 
 
-def settling_s(t_av: np.ndarray, resp: np.ndarray, band: float = SETTLE_BAND) -> float:
+def settling_s(t_av: np.ndarray, resp: np.ndarray, band: float = SETTLE_BAND, step_at_s: float = STEP_AT_S) -> float:
     """Time from the step until every axis stays within `band` of 1 (NaN if it never does)."""
     outside = np.any(np.abs(resp - 1.0) > band, axis=1)
-    late = t_av >= STEP_AT_S
+    late = t_av >= step_at_s
     if not np.any(late) or outside[-1]:
         return math.nan
     last_out = np.nonzero(outside & late)[0]
     if len(last_out) == 0:
         first = np.nonzero(late)[0][0]
-        return float(t_av[first] - STEP_AT_S)
+        return float(t_av[first] - step_at_s)
     nxt = last_out[-1] + 1
-    return float(t_av[nxt] - STEP_AT_S)
+    return float(t_av[nxt] - step_at_s)

@@ -1,37 +1,35 @@
-"""Accuracy on the real flight record: every method's RMS error on scenes/real-flight.toml (a PX4
-IMU log replayed through three discs at 100 rad/s with ADXL355-class sensors) against the log's
-own specific force; written as docs/real-flight.md by `rig bench --real-flight -o docs`."""
+"""Accuracy on real motion for the docs: the main configurations of every method on the PX4 record
+(scenes/real-flight.toml, a PX4 IMU log replayed through three discs at 100 rad/s with
+ADXL355-class sensors) and the generated flights, in band and full band against quarter-turn,
+with latency and throughput; written as docs/real-flight.md (its summary is the README's table)
+by `rig bench --real-flight -o docs --figures docs/figures`."""
 from __future__ import annotations
 
-import math
+import os
 from pathlib import Path
-
-import numpy as np
-from tqdm import tqdm
 
 from .configs import Config, bench_methods, config
 from .machine import machine_info, machine_line
-from .metrics import WARMUP_S, rms
-from .runner import run_config, warm_up
-from .scenes import SimRun, build_scene, noise_var_m2_s4, simulate
+from .motion_report import definitions, ratio_matrix, scene_table
+from .realmotion import MOTION_SCENES, REFERENCE, run_motion
+from .suite import motion_charts
 
-SCENE = "real-flight"
-MOVING_S = (WARMUP_S, 10.0)
-"""The record's handheld motion; after it the unit lies still."""
-STILL_FROM_S = 12.0
+SUMMARY_HEADING = "## Summary"
+"""The section the README's table copies."""
 
 
-def real_flight_configs(noise_var: float) -> list[tuple[Config, str]]:
-    """(configuration, note) pairs: the defaults, and kalman told the sensors' real noise; then
+def real_flight_configs() -> list[tuple[Config, str]]:
+    """(configuration, note) pairs: each method's defaults and the settings that tell its story; then
     the defaults of every registered method not listed."""
     listed = [
-        (config("quarter-turn"), "nearest samples to the quarter angles"),
-        (config("demod", window_turns=1), ""),
-        (config("demod"), "defaults"),
-        (config("demod", trend=False), "without the trend terms"),
-        (config("demod", window_turns=16), ""),
-        (config("kalman"), "defaults (noise_var_m2_s4 = 0.01)"),
-        (config("kalman", noise_var_m2_s4=noise_var), "told the sensors' noise variance"),
+        (REFERENCE, "the paper's method, nearest samples to the quarter angles: the reference"),
+        (config("demod", window_turns=1), "one-turn window"),
+        (config("demod"), "defaults (4 turns)"),
+        (config("demod", window_turns=16), "16-turn window"),
+        (config("kalman", lag_s=0.0), "the filter alone (causal)"),
+        (config("kalman"), "defaults: rig acquire's live estimator"),
+        (config("kalman", lag_s=0.2), "200 ms lag"),
+        (config("smoother"), "defaults: rig reprocess's estimator (offline)"),
         (config("strapdown"), "fixed sensors, every sample"),
         (config("strapdown", rate_hz=100.0), "fixed sensors, 10 ms means"),
     ]
@@ -39,64 +37,53 @@ def real_flight_configs(noise_var: float) -> list[tuple[Config, str]]:
     return listed + [(config(s.name), "defaults") for s in bench_methods() if s.name not in named]
 
 
-def _row(cfg: Config, note: str, run: SimRun) -> dict:
-    e = run_config(cfg, run).estimates
-    span = (e.t_s >= WARMUP_S) & (e.t_s < run.duration_s)
-    ok = span & e.valid & np.isfinite(e.accel_m_s2).all(axis=1)
-    err = e.accel_m_s2[ok] - run.truth_accel_m_s2(e.t_s[ok])
-    t = e.t_s[ok]
-    moving = (t >= MOVING_S[0]) & (t < MOVING_S[1])
-    return {"label": cfg.label, "params": cfg.param_dict, "note": note, "rms": float(rms(err)),
-            "axes": [float(v) for v in rms(err, axis=0)], "moving": float(rms(err[moving])),
-            "still": float(rms(err[t >= STILL_FROM_S])),
-            "valid": float(ok.sum() / span.sum()) if span.any() else 0.0}
-
-
-def real_flight_rows(progress: bool = True) -> tuple[SimRun, list[dict]]:
-    run = simulate(SCENE, build_scene(SCENE))
-    var = float(np.mean(noise_var_m2_s4(run.scene)))
-    rows = []
-    for cfg, note in tqdm(real_flight_configs(var), desc="real flight", unit="config",
-                          disable=None if progress else True):
-        warm_up(cfg, run)
-        rows.append(_row(cfg, note, run))
-    return run, rows
-
-
-def _f(v: float) -> str:
-    return "-" if not math.isfinite(v) else f"{v:.4f}"
-
-
-def real_flight_markdown(run: SimRun, rows: list[dict], command: str, machine: str) -> str:
-    var = float(np.mean(noise_var_m2_s4(run.scene)))
+def real_flight_markdown(records: list[dict], notes: dict[str, str], skipped: list[str], command: str,
+                         machine: str, charts: list[Path], doc: Path) -> str:
+    scenes = list(dict.fromkeys(r["scene"] for r in records))
+    px4 = MOTION_SCENES[0].name
+    flights = [s for s in scenes if s != px4]
     lines = [
-        "# Accuracy on a real flight log",
+        "# Accuracy on real motion",
         "",
         f"Generated by `{command}` (machine: {machine}).",
         "",
-        f"Scene `scenes/real-flight.toml`: {run.scene.description}. {run.duration_s:g} s, "
-        f"{len(run.samples)} samples; sensor noise sigma^2 = {var:.3g} (m/s^2)^2 per sample "
-        "(22.5 ug/sqrt(Hz) at 4000/s), 15.6 ug LSB, +-8 g, 0.15 mg/degC offset drift (25 -> 35 degC over "
-        "300 s) and constant biases of 0.05, -0.08, 0.03 m/s^2. The record (PX4 AUAV-X21, 250 Hz, FRD) "
-        "is handheld motion for about 10 s, then still.",
+        f"Scenes: `{px4}` is `scenes/real-flight.toml`, a real PX4 IMU record (AUAV-X21, 250 Hz, FRD; "
+        "handheld motion for about 10 s, then still) replayed through three discs at 100 rad/s; "
+        + ", ".join(f"`{s}`" for s in flights) + " are `scenes/flight.toml` (a multicopter-like flight from a "
+        "spectrum: rates of about 1 rad/s RMS, energy to 50 Hz, vibration from 20 Hz) with those seeds. All with "
+        "ADXL355-class accelerometers: 22.5 ug/sqrt(Hz) at 4000 samples/s, 15.6 ug LSB, +-8 g, constant biases "
+        "of 0.05, -0.08, 0.03 m/s^2 and 0.15 mg/degC offset drift on a 25 -> 35 degC ramp over 300 s; "
+        "r = 5 mm. The strapdown rows read the fixed twin sensors, whose bias and drift go straight into "
+        "the estimate.",
         "",
-        f"RMS error of the valid estimates against the record's own specific force at each estimate's "
-        f"time (the replay spline), from t = {WARMUP_S:g} s; 'moving' is {MOVING_S[0]:g}-{MOVING_S[1]:g} s, "
-        f"'still' from {STILL_FROM_S:g} s. The strapdown rows read the fixed twin sensors, whose bias "
-        "and temperature drift go straight into the estimate.",
+        *definitions(),
         "",
-        "| method | note | RMS m/s^2 | X | Y | Z | moving | still | valid |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        *[f"- {m}" for m in skipped],
+        "",
+        SUMMARY_HEADING,
+        "",
     ]
-    for r in rows:
-        x, y, z = r["axes"]
-        lines.append(f"| {r['label']} | {r['note']} | {_f(r['rms'])} | {_f(x)} | {_f(y)} | {_f(z)} | "
-                     f"{_f(r['moving'])} | {_f(r['still'])} | {r['valid'] * 100:.1f} % |")
-    return "\n".join(lines) + "\n"
+    if px4 in scenes:
+        lines += [f"The PX4 record (`{px4}`):", "", *scene_table([r for r in records if r["scene"] == px4], notes), ""]
+    lines += ["In band / quarter-turn, X / Y / Z, on every scene:", "", *ratio_matrix(records, "inband_ratio_axes"), "",
+              "Full band / quarter-turn, X / Y / Z:", "", *ratio_matrix(records, "fullband_ratio_axes"), ""]
+    lines += ["## Error spectra", ""] + [f"![{p.stem}]({os.path.relpath(p, doc.parent)})" for p in charts] + [""]
+    for scene in scenes:
+        sr = [r for r in records if r["scene"] == scene]
+        lines += [f"## {scene} ({sr[0]['duration_s']:g} s, band edge {sr[0]['band_edge_hz']:.2f} Hz)", "",
+                  *scene_table(sr, notes), ""]
+    return "\n".join(lines)
 
 
-def write_real_flight(out_dir: Path, command: str, progress: bool = True) -> Path:
-    run, rows = real_flight_rows(progress)
+def write_real_flight(out_dir: Path, figures: Path, command: str, quick: bool = False,
+                      progress: bool = True) -> tuple[list[Path], list[str]]:
+    """docs/real-flight.md and its error-spectrum chart; (the files written, the scenes skipped)."""
+    pairs = real_flight_configs()
+    motion = run_motion([cfg for cfg, _ in pairs], quick, trade=False, progress=progress)
+    machine = machine_line(machine_info())
+    charts = motion_charts(motion, machine, figures, psd_name="real-flight-error-psd.png", pareto=False)
     path = out_dir / "real-flight.md"
-    path.write_text(real_flight_markdown(run, rows, command, machine_line(machine_info())), encoding="utf-8")
-    return path
+    notes = {cfg.label: note for cfg, note in pairs}
+    path.write_text(real_flight_markdown(motion.records, notes, motion.skipped, command, machine, charts, path),
+                    encoding="utf-8")
+    return [path, *charts], motion.skipped

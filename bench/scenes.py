@@ -1,15 +1,14 @@
 """Scenes for benchmarks and sweeps, built in memory from the shipped scenes/*.toml with
 overrides, and simulated whole: the rig's samples, the fixed (strapdown) twins and the truth.
 
-The step scene (a 1 m/s^2 step of the specific force on every body axis, noise-free) is a
-replay of a CSV written to a temporary folder: the model's replay spline through knots one
-sample period (0.25 ms) apart makes the step sharp to within about a millisecond.
+The step test runs a scene twice with the same noise draws, once as it is and once with a
+1 m/s^2 step added to its motion's specific force: the difference of a method's estimates is
+its response to the step alone, with the tuning that scene's own data give a self-tuned method.
 """
 from __future__ import annotations
 
 import copy
 import math
-import tempfile
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,18 +16,20 @@ from pathlib import Path
 import numpy as np
 
 from mock_hw.model import Scene, Simulator
+from mock_hw.model.motion import Motion, MotionState
 from mock_hw.model.scene_loader import scene_from_dict
 from mock_hw.model.sources import make_motion
 from rigcore.batch import SampleBatch
-from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.riginfo import RigInfo
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 STEP_M_S2 = 1.0
-STEP_AT_S = 1.5
-"""The step scene: specific force (0, 0, g) until STEP_AT_S (longer than the longest window of the
-benchmark, 16 turns), then STEP_M_S2 more on every axis."""
-STEP_KNOT_S = 2.5e-4
+STEP_AT_S = 5.0
+"""The step test: STEP_M_S2 more specific force on every body axis from STEP_AT_S, after every
+method's warm-up (kalman estimates its noise and tunes on the first 3 s) and the longest window of
+the benchmark (16 turns)."""
+STEP_AFTER_S = 4.0
+"""The step test's runs end this long after the step."""
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -100,30 +101,55 @@ class SimRun:
         return SimRun(self.name, self.scene, self.rig, batch, self.fixed_accel_m_s2[mask], self.motion)
 
 
-def simulate(name: str, scene: Scene) -> SimRun:
-    """Run the whole scene through the rig model."""
-    sim = Simulator(scene)
+def simulate(name: str, scene: Scene, motion: Motion | None = None) -> SimRun:
+    """Run the whole scene through the rig model (with `motion` in place of the scene's own)."""
+    sim = Simulator(scene, motion=motion)
     block = sim.next_until(scene.duration_s)
     return SimRun(name, scene, sim.rig_info(), block.samples, block.fixed_accel_m_s2,
-                  make_motion(scene.motion, scene.seed))
+                  motion or make_motion(scene.motion, scene.seed))
 
 
-def step_run(sampling, duration_s: float = STEP_AT_S + 4.0) -> SimRun:
-    """The noise-free 1 m/s^2 step scene (white-noise-4k's rig, noise off) with the given sampling."""
-    g = STANDARD_GRAVITY_M_S2
-    t = np.arange(0.0, duration_s + 2 * STEP_KNOT_S, STEP_KNOT_S)
-    after = (t >= STEP_AT_S).astype(float) * STEP_M_S2
-    rows = np.column_stack([t, after, -after, -(g + after), np.zeros((len(t), 3))])  # FRD columns
-    quiet = {axis: {"noise_var_m2_s4": 0.0} for axis in "xyz"}
-    name = "step-" + ("quarter-turn" if sampling == "quarter-turn" else f"{float(sampling):g}")
-    with tempfile.TemporaryDirectory(prefix="rig-bench-step-") as tmp:
-        csv = Path(tmp) / "step.csv"
-        np.savetxt(csv, rows, delimiter=",", header="t_s,ax,ay,az,gx,gy,gz", comments="", fmt="%.9g")
-        scene = build_scene("white-noise-4k", {"duration_s": duration_s, "rig": {"sampling": sampling},
-                                               "sensor": quiet,
-                                               "description": f"{STEP_M_S2:g} m/s^2 step at {STEP_AT_S:g} s"},
-                            motion={"kind": "replay", "file": str(csv), "axes": "FRD"})
-        return simulate(name, scene)
+class StepAdded(Motion):
+    """A motion with `step_m_s2` more specific force on every body axis from `at_s` on."""
+
+    def __init__(self, base: Motion, at_s: float, step_m_s2: float = STEP_M_S2):
+        self.base, self.at_s, self.step_m_s2 = base, at_s, step_m_s2
+
+    def _add(self, state: MotionState, t_s: np.ndarray) -> MotionState:
+        step = self.step_m_s2 * (np.atleast_1d(t_s) >= self.at_s)
+        return MotionState(state.f0 + step[None, :], state.omega, state.alpha)
+
+    def at(self, t_s):
+        return self._add(self.base.at(t_s), t_s)
+
+    def on_grid(self, first, n, rate_hz):
+        return self._add(self.base.on_grid(first, n, rate_hz), (first + np.arange(n)) / rate_hz)
+
+
+@dataclass(frozen=True)
+class StepTest:
+    """A scene's first at_s + STEP_AFTER_S seconds as they are (`background`) and with the step
+    added to the motion (`stepped`): the same samples but for the step."""
+
+    background: SimRun
+    stepped: SimRun
+    at_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.background.duration_s
+
+
+def step_test(name: str, scene: Scene, at_s: float = STEP_AT_S) -> StepTest:
+    """The step test on `scene` (its length cut to at_s + STEP_AFTER_S)."""
+    scene = scene.with_overrides(duration_s=at_s + STEP_AFTER_S)
+    base = make_motion(scene.motion, scene.seed)
+    return StepTest(simulate(name, scene, base), simulate(f"{name}+step", scene, StepAdded(base, at_s)), at_s)
+
+
+def standard_step_test(sampling) -> StepTest:
+    """The step test on white-noise-4k (level, at rest, white noise) with the given sampling."""
+    return step_test("white-noise-4k", build_scene("white-noise-4k", {"rig": {"sampling": sampling}}))
 
 
 def turn_s(run: SimRun) -> float:

@@ -15,7 +15,7 @@ from .conditions import Condition, conditions
 from .configs import Config, bench_methods, config
 from .metrics import crb_m2_s4, rms, scored
 from .runner import run_config, warm_up
-from .scenes import SimRun, step_run
+from .scenes import SimRun, standard_step_test
 
 SWEEP_SETUPS: dict[str, tuple[Config, object]] = {
     "quarter-turn": (config("quarter-turn"), "quarter-turn"),
@@ -75,14 +75,14 @@ def reason_fractions(est) -> dict:
 
 
 def group_delays() -> dict[str, float]:
-    """Each sweep configuration's group delay on the step scene of its sampling (kalman's CRB span)."""
+    """Each sweep configuration's group delay on the step test of its sampling (kalman's CRB span)."""
     from .benchmark import latency
 
     steps = {}
     out = {}
     for method, (cfg, sampling) in SWEEP_METHODS.items():
         if sampling not in steps:
-            steps[sampling] = step_run(sampling)
+            steps[sampling] = standard_step_test(sampling)
         out[method] = latency(cfg, steps[sampling])[0]
     return out
 

@@ -1,4 +1,5 @@
-"""summary.md of a benchmark run: the machine, how each number is defined, one table per scene."""
+"""summary.md of a benchmark run: the machine, how each number is defined, one table per standard
+scene; then the real-motion part (bench/motion_report.py)."""
 from __future__ import annotations
 
 import math
@@ -7,9 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator import method_spec
+
+from . import motion_report
 from .machine import machine_line
 from .metrics import SETTLE_BAND, WARMUP_S
 from .pareto import pareto_front
+from .realmotion import TRADE_SCENE, MotionResults
 
 
 def _num(v, scale: float = 1.0, fmt: str = ".3g") -> str:
@@ -18,7 +23,15 @@ def _num(v, scale: float = 1.0, fmt: str = ".3g") -> str:
     return format(v * scale, fmt)
 
 
-def summary_markdown(records: list[dict], command: str, chart_paths: list[Path], doc_path: Path) -> str:
+def _images(paths: list[Path], doc_path: Path) -> list[str]:
+    lines = []
+    for path in paths:
+        lines += [f"![{path.stem}]({os.path.relpath(path, doc_path.parent)})", ""]
+    return lines
+
+
+def summary_markdown(records: list[dict], command: str, chart_paths: list[Path], doc_path: Path,
+                     motion: MotionResults | None = None, motion_charts: list[Path] = ()) -> str:
     lines = [
         "# Estimator benchmark",
         "",
@@ -31,8 +44,9 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
         "rows/s, and results.json gives each throughput over it (`speed_vs_yardstick`) for comparing "
         "machines;",
         "- latency: group delay, the centroid of the impulse response, from the response to a 1 m/s^2 "
-        "step of the specific force on every axis (noise-free scene of the same sampling), timed when "
-        "each estimate is returned by `update()` and held until the next;",
+        "step of the specific force on every axis added to the scene's own motion at t = 5 s (the difference "
+        "of two runs with the same noise), timed when each estimate is returned by `update()` and held until "
+        "the next; - for a method that returns its estimates only at the end (offline);",
         f"- settling: from the step until the held output stays within {SETTLE_BAND:.0%} of the step "
         "on every axis (- : never);",
         f"- RMS error: valid estimates referring to t >= {WARMUP_S:g} s against the true specific force "
@@ -42,9 +56,7 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
         "with motion or sensor bias it measures how far the error is above the noise floor.",
         "",
     ]
-    for path in chart_paths:
-        rel = os.path.relpath(path, doc_path.parent)
-        lines += [f"![{path.stem}]({rel})", ""]
+    lines += _images(chart_paths, doc_path)
     for scene in dict.fromkeys(r["scene"] for r in records):
         recs = [r for r in records if r["scene"] == scene]
         lines += [f"## {scene} ({recs[0]['sampling']}, {recs[0]['duration_s']:g} s)", "",
@@ -54,19 +66,45 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
             lines.append(f"| {r['label']} | {_num(r['samples_per_s'])} | {_num(r['latency_s'], 1e3, '.1f')} | "
                          f"{_num(r['settling_s'], 1e3, '.0f')} | {_num(r['rms_error_m_s2'], 1, '.4f')} | "
                          f"{_num(r['crb_ratio'])} | {_num(r['valid_fraction'], 100, '.1f')} % |")
-        lines += ["", *_fronts(recs), ""]
+        lines += ["", *_fronts(recs, "rms_error_m_s2"), ""]
+    if motion is not None:
+        lines += motion_section(motion, motion_charts, doc_path)
     return "\n".join(lines)
 
 
-def _fronts(recs: list[dict]) -> list[str]:
+def motion_section(motion: MotionResults, charts: list[Path], doc_path: Path) -> list[str]:
+    """The real-motion part: definitions, the ratio matrices, the charts, one table per scene, the trade."""
+    recs = motion.records
+    lines = ["# Real motion", "",
+             "The PX4 record (`scenes/real-flight.toml`) and generated flights (`scenes/flight.toml` with the "
+             "seed in the name), three discs at 100 rad/s, ADXL355-class sensors, 4000 samples/s.", "",
+             *motion_report.definitions(), "", *[f"- {m}" for m in motion.skipped], ""]
+    if recs:
+        lines += ["## In band / quarter-turn (X / Y / Z)", "", *motion_report.ratio_matrix(recs, "inband_ratio_axes"),
+                  "", "## Full band / quarter-turn (X / Y / Z)", "",
+                  *motion_report.ratio_matrix(recs, "fullband_ratio_axes"), "", *_images(charts, doc_path)]
+    for scene in dict.fromkeys(r["scene"] for r in recs):
+        sr = [r for r in recs if r["scene"] == scene]
+        lines += [f"## {scene} ({sr[0]['duration_s']:g} s, band edge {sr[0]['band_edge_hz']:.2f} Hz)", "",
+                  *motion_report.scene_table(sr), "", *_fronts(sr, "inband_rms_m_s2"), ""]
+    if motion.trade:
+        lines += ["## Disc rate and radius", "", *motion_report.trade_text(TRADE_SCENE), "",
+                  *motion_report.trade_table(motion.trade), ""]
+    return lines
+
+
+def _fronts(recs: list[dict], error_key: str) -> list[str]:
     """The configurations on each Pareto front of a scene, in the charts' order."""
     def key(r, k):
         v = r[k]
         return v if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else math.nan
 
-    err = np.array([key(r, "rms_error_m_s2") for r in recs])
+    err = np.array([key(r, error_key) for r in recs])
+    # an offline method comes last in latency, as on the charts
+    latency = [1e300 if not method_spec(r["method"]).causal and math.isnan(key(r, "latency_s")) else
+               key(r, "latency_s") for r in recs]
     out = []
-    for what, k, sign in (("latency", "latency_s", 1.0), ("throughput", "samples_per_s", -1.0)):
-        front = pareto_front(sign * np.array([key(r, k) for r in recs]), err)
+    for what, xs in (("latency", np.array(latency)), ("throughput", -np.array([key(r, "samples_per_s") for r in recs]))):
+        front = pareto_front(xs, err)
         out.append(f"Pareto front, error against {what}: " + ", ".join(recs[i]["label"] for i in front) + ".")
     return out

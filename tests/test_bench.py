@@ -1,6 +1,6 @@
 """rig bench: the Pareto front against brute force, group delay and settling against closed forms,
 the Cramer-Rao bound against an efficient estimator's and the fixed sensors' actual error, the
-step scene against its definition, and the command's outputs and user errors."""
+step test against its definition, and the command's outputs and user errors."""
 from __future__ import annotations
 
 import json
@@ -15,7 +15,8 @@ from bench.configs import config
 from bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
 from bench.pareto import pareto_front
 from bench.runner import run_config
-from bench.scenes import STEP_AT_S, STEP_M_S2, build_scene, simulate, step_run
+from bench_support import shorten_motion
+from bench.scenes import STEP_AFTER_S, STEP_AT_S, STEP_M_S2, build_scene, simulate, standard_step_test, step_test
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 REQUIRED = {"method", "params", "scene", "samples_per_s", "latency_s", "rms_error_m_s2", "crb_ratio",
@@ -56,14 +57,32 @@ def test_group_delay_and_settling_of_a_pure_delay_and_a_ramp():
     assert math.isnan(settling_s(t, wobbly))
 
 
-def test_step_scene_is_a_sharp_one_m_s2_step_on_every_axis():
-    run = step_run(4000.0, duration_s=STEP_AT_S + 0.5)
+def test_the_step_test_adds_a_sharp_step_to_the_same_samples():
+    test = standard_step_test(4000.0)
+    bg, st = test.background, test.stepped
+    assert bg.duration_s == st.duration_s == STEP_AT_S + STEP_AFTER_S
+    t = bg.samples.t_s
+    np.testing.assert_array_equal(t, st.samples.t_s)
+    np.testing.assert_array_equal(bg.samples.angle_rad, st.samples.angle_rad)
+    # the fixed twins read each body axis: the same noise, plus exactly the step from STEP_AT_S on
+    diff = st.fixed_accel_m_s2 - bg.fixed_accel_m_s2
+    assert np.all(diff[t < STEP_AT_S] == 0.0)
+    np.testing.assert_allclose(diff[t >= STEP_AT_S], STEP_M_S2, atol=1e-12)
     g = STANDARD_GRAVITY_M_S2
-    before = run.truth_accel_m_s2(np.linspace(0.0, STEP_AT_S - 0.005, 50))
-    after = run.truth_accel_m_s2(np.linspace(STEP_AT_S + 0.005, STEP_AT_S + 0.5, 50))
-    assert np.allclose(before, [0.0, 0.0, g], atol=1e-3)
-    assert np.allclose(after, [STEP_M_S2, STEP_M_S2, g + STEP_M_S2], atol=1e-3)
-    assert np.all(run.scene.sensors[0].noise_var_m2_s4 == 0.0)
+    probe = np.array([STEP_AT_S - 1e-4, STEP_AT_S])
+    np.testing.assert_allclose(st.truth_accel_m_s2(probe) - bg.truth_accel_m_s2(probe), [[0, 0, 0], [1, 1, 1]])
+    assert np.allclose(bg.truth_accel_m_s2(probe), [0.0, 0.0, g]) and bg.scene.sensors[0].noise_var_m2_s4 > 0
+
+
+def test_latency_on_a_step_test_is_the_methods_own_delay():
+    """Linear methods respond to the step alone, whatever the noise: strapdown's 10 ms means lag by one
+    bin; demod's window of K turns centred on its instant is available half a window later."""
+    test = standard_step_test(4000.0)
+    delay, settle = benchmark.latency(config("strapdown", rate_hz=100.0), test)
+    assert delay == pytest.approx(0.010, abs=0.0015) and settle == pytest.approx(0.010, abs=0.0015)
+    delay, _ = benchmark.latency(config("demod", window_turns=2), test)
+    half_window = 2 * math.pi / 100.0
+    assert half_window < delay < half_window + 0.015  # plus at most one output interval and the block
 
 
 @pytest.fixture(scope="module")
@@ -99,15 +118,17 @@ def small_plan(monkeypatch):
     """A two-configuration, short-scene benchmark (the full grid is for the command itself)."""
     cfgs = [config("demod", window_turns=1), config("strapdown", rate_hz=100.0)]
     monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs))
-    monkeypatch.setattr(benchmark, "step_run", lambda sampling: step_run(sampling, duration_s=STEP_AT_S + 1.0))
+    monkeypatch.setattr(benchmark, "step_test", lambda name, scene: step_test(name, scene, at_s=1.0))
     monkeypatch.setattr(benchmark, "QUICK_DURATION_S", {"white-noise-4k": 3.0, "quadcopter": 3.0,
                                                         "paper-table1": 5.0})
+    shorten_motion(monkeypatch)
 
 
 def test_rig_bench_writes_results_charts_and_summary(small_plan, tmp_path, capsys):
     out = tmp_path / "bench"
     assert main(["bench", "--quick", "--quiet", "-o", str(out), "--figures", str(tmp_path / "fig")]) == 0
-    records = json.loads((out / "results.json").read_text())
+    results = json.loads((out / "results.json").read_text())
+    records = results["standard"]
     assert len(records) == 2 * 3
     for r in records:
         assert REQUIRED <= set(r)
@@ -116,10 +137,18 @@ def test_rig_bench_writes_results_charts_and_summary(small_plan, tmp_path, capsy
     by = {(r["method"], r["scene"]): r for r in records}
     # the 10 ms means of the fixed sensors lag a step by one bin (10 ms, within the feed's resolution)
     assert by[("strapdown", "white-noise-4k")]["latency_s"] == pytest.approx(0.010, abs=0.0015)
-    for name in ("bench-accuracy-throughput.png", "bench-accuracy-latency.png"):
+    motion = results["real_motion"]
+    scenes = {r["scene"] for r in motion["records"]}
+    assert "flight-101" in scenes and len(motion["records"]) == 2 * len(scenes)
+    assert {(r["label"], r["disc_rate_rad_s"]) for r in motion["disc_rate_trade"]} == {
+        (label, w) for label in ("quarter-turn", "demod K=1") for w in (100.0, 200.0)}
+    charts = ["bench-accuracy-throughput.png", "bench-accuracy-latency.png", "bench-inband-throughput.png",
+              "bench-inband-latency.png", "bench-error-psd.png", "bench-disc-rate.png"]
+    for name in charts:
         assert (tmp_path / "fig" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = (out / "summary.md").read_text()
     assert "machine:" in summary and "quadcopter" in summary
+    assert "# Real motion" in summary and "## flight-101" in summary and "## Disc rate and radius" in summary
     assert "results.json: written" in capsys.readouterr().out
 
 

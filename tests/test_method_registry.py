@@ -103,7 +103,7 @@ def test_the_bench_compares_and_draws_a_registered_method(copies):
     from bench.scenes import build_scene, simulate
 
     assert config("demod-copy") in bench_configs(quick=True)
-    assert config("strapdown-copy") in [c for c, _ in real_flight_configs(0.01)]
+    assert config("strapdown-copy") in [c for c, _ in real_flight_configs()]
     run = simulate("short", build_scene("white-noise-4k", {"duration_s": 0.2}))
     assert span_s(config("demod-copy"), run, 0.05) == span_s(config("demod"), run, 0.05) > 0
     # the stability report's generic theory predicts from the declared response, as the derived one does
@@ -113,7 +113,7 @@ def test_the_bench_compares_and_draws_a_registered_method(copies):
     records = [{"method": s.name, "label": s.name, "samples_per_s": 1e6 * (i + 1), "latency_s": 0.01 * (i + 1),
                 "rms_error_m_s2": 0.1 / (i + 1)} for i, s in enumerate(method_specs())]
     fig, ax = plt.subplots()
-    charts._panel(ax, records, "samples_per_s", "throughput", True)
+    charts._panel(ax, records, charts.THROUGHPUT)
     labels = ax.get_legend_handles_labels()[1]
     plt.close(fig)
     assert set(method_names()) <= set(labels)

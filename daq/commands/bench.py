@@ -1,9 +1,11 @@
-"""`rig bench`: estimator throughput, latency and accuracy on the standard scenes; or, with
---real-flight, every method's error on the real flight record (docs/real-flight.md)."""
+"""`rig bench`: estimator throughput, latency and accuracy on the standard scenes and on real motion
+(the PX4 record and generated flights: in-band and full-band error, error spectra, the disc-rate
+trade); or, with --real-flight, the main configurations on real motion (docs/real-flight.md)."""
 from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 from pathlib import Path
 
 from rigcore.errors import UserError
@@ -14,10 +16,11 @@ HELP = "benchmark the estimators: throughput, latency and accuracy (results.json
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
                    help="output directory (created): results.json, summary.md and the charts")
-    p.add_argument("--quick", action="store_true", help="fewer configurations, shorter scenes (under 2 minutes)")
+    p.add_argument("--quick", action="store_true", help="fewer configurations, shorter scenes (a few minutes)")
     p.add_argument("--figures", type=Path, metavar="DIR", help="write the PNG charts here instead of DIR")
     p.add_argument("--real-flight", action="store_true",
-                   help="instead: each method's RMS error on scenes/real-flight.toml into DIR/real-flight.md")
+                   help="instead: the main configurations on the PX4 record and generated flights into "
+                        "DIR/real-flight.md (in band, full band, latency, error spectra)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -42,17 +45,13 @@ def run(args: argparse.Namespace) -> int:
     if args.real_flight:
         from bench.real_flight import write_real_flight
 
-        path = write_real_flight(out, command, progress=not args.quiet)
-        print(f"{path}: written")
-        return 0
-    from bench.benchmark import run_bench, write_results
-    from bench.charts import write_charts
-    from bench.summary import summary_markdown
+        paths, skipped = write_real_flight(out, figures, command, args.quick, progress=not args.quiet)
+    else:
+        from bench.suite import write_bench
 
-    records = run_bench(args.quick, progress=not args.quiet)
-    write_results(records, out / "results.json")
-    charts = write_charts(records, figures)
-    (out / "summary.md").write_text(summary_markdown(records, command, charts, out / "summary.md"), encoding="utf-8")
-    for path in [out / "results.json", out / "summary.md", *charts]:
+        paths, skipped = write_bench(out, figures, args.quick, command, progress=not args.quiet)
+    for message in skipped:
+        print(f"rig bench: {message}", file=sys.stderr)
+    for path in paths:
         print(f"{path}: written")
     return 0

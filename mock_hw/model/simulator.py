@@ -18,6 +18,7 @@ from rigcore.riginfo import RigInfo
 from .accel_errors import AccelErrors
 from .disc import DiscModel
 from .kinematics import disc_sensor_force, point_force
+from .motion import Motion
 from .noise import STREAM_DISC_NOISE, STREAM_DISC_WALK, STREAM_FIXED_NOISE, STREAM_FIXED_WALK, STREAM_JITTER, IndexedNormals
 from .sampling import QUARTER, FixedRateClock, QuarterTurnClock
 from .scene import Scene
@@ -45,13 +46,15 @@ class SimBlock:
 
 
 class Simulator:
-    """Generates a scene's samples in order. `unbounded=True` runs past the scene's duration."""
+    """Generates a scene's samples in order. `unbounded=True` runs past the scene's duration;
+    `motion` replaces the source the scene's [motion] describes (the benchmark's step test adds a
+    step to a scene's own motion)."""
 
-    def __init__(self, scene: Scene, *, unbounded: bool = False):
+    def __init__(self, scene: Scene, *, unbounded: bool = False, motion: Motion | None = None):
         self.scene = scene
         self.unbounded = unbounded
         rig = scene.rig
-        self._motion = make_motion(scene.motion, scene.seed)
+        self._motion = make_motion(scene.motion, scene.seed) if motion is None else motion
         self._discs = [DiscModel(scene.discs[i], rig.disc_rates_rad_s[i],
                                  reversal_period_s=rig.spin_reversal_period_s,
                                  start_from_rest=rig.start_from_rest) for i in range(3)]
