@@ -76,6 +76,7 @@ def test_each_tool_answers_help(tool, capsys):
     ("bench_codec", ["1000", "0"], "must be >= 1"),
     ("bench_link", ["0"], "must be > 0"),
     ("bench_estimators", ["ten"], "expected a number"),
+    ("bench_statespace", ["--seconds", "0"], "must be > 0"),
     ("bench_acquire", ["--method", "smoother"], "invalid choice"),
     ("soak", ["--minutes", "-1"], "must be > 0"),
     ("estimator_accuracy", ["--quick"], "unrecognized arguments"),

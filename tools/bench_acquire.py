@@ -51,10 +51,12 @@ class Mock:
         return json.loads(self.log.read_text())
 
 
-def bench_session(folder: Path, duration_s: float, methods: list[str]) -> dict:
+def bench_session(folder: Path, duration_s: float, methods: list[str], params: list[str] = ()) -> dict:
+    """One `rig acquire` session with these live methods (none: not even the default one) and
+    estimator parameters (NAME=VALUE)."""
     mock = Mock(folder, "mock-session")
     out = folder / "run.h5"
-    extra = [a for m in methods for a in ("--method", m)]
+    extra = [a for m in methods or ["none"] for a in ("--method", m)] + [a for p in params for a in ("--param", p)]
     before = os.times()
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "acquire", "--port", mock.url, "--speed", "100",
@@ -62,7 +64,10 @@ def bench_session(folder: Path, duration_s: float, methods: list[str]) -> dict:
                             cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ps = psutil.Process(proc.pid)
     rec_start = rec_end = None
+    notices = []
     for line in proc.stderr:  # status lines, a few a second: sample the CPU time at each
+        if "skipped" in line:  # a live estimator that fell behind says so
+            notices.append(line.strip())
         if re.match(r"rig acquire: recording\s", line):
             try:
                 sample = (time.monotonic(), sum(ps.cpu_times()[:2]))
@@ -80,7 +85,7 @@ def bench_session(folder: Path, duration_s: float, methods: list[str]) -> dict:
         seq = log.column("samples/seq")
         gaps = int(np.sum(np.diff(seq) != 1))
     return {"rc": proc.returncode, "wall_s": wall, "cpu_s": cpu, "rec": (rec_start, rec_end), "samples": n,
-            "gaps": gaps,
+            "gaps": gaps, "notices": notices,
             "rows_sent": summary["rows_sent"], "overrun": summary["rows_overrun"],
             "fault_flags": summary["fault_flags"]}
 
@@ -92,6 +97,20 @@ def bench_driver(folder: Path, duration_s: float) -> dict:
     mock.stop()
     rows, cpu, wall, gaps = int(out[0]), float(out[1]), float(out[2]), int(out[3])
     return {"rows": rows, "fraction": cpu / wall, "gaps": gaps}
+
+
+def steady_share(session: dict) -> float:
+    """CPU / wall of the acquiring process while it recorded (from its status lines)."""
+    if not session["rec"][0]:
+        return float("nan")
+    (t1, c1), (t2, c2) = session["rec"]
+    return (c2 - c1) / (t2 - t1) if t2 > t1 else float("nan")
+
+
+def lossless(session: dict) -> bool:
+    """The session exited cleanly with every row the emulator sent, in sequence."""
+    return (session["rc"] == 0 and session["gaps"] == 0 and session["overrun"] == 0
+            and session["samples"] == session["rows_sent"])
 
 
 def live_methods() -> list[str]:
@@ -112,13 +131,12 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp)
         s = bench_session(folder, args.duration, args.method)
         cpu = s["cpu_s"]
-        ok = s["rc"] == 0 and s["gaps"] == 0 and s["overrun"] == 0 and s["samples"] == s["rows_sent"]
+        ok = lossless(s)
         print(f"session: {s['samples']} samples recorded, {s['rows_sent']} sent, {s['gaps']} gaps, "
               f"{s['overrun']} overrun, exit {s['rc']}: {'no loss' if ok else 'LOSS'}")
         whole = cpu / s["wall_s"]
         print(f"rig acquire CPU / wall, whole run (start-up included): {cpu:.2f} s / {s['wall_s']:.2f} s = {whole:.1%}")
-        (t1, c1), (t2, c2) = s["rec"] if s["rec"][0] else ((0, 0), (1, 0))
-        steady = (c2 - c1) / (t2 - t1) if t2 > t1 else float("nan")
+        steady = steady_share(s)
         print(f"rig acquire CPU / wall while recording: {steady:.1%} of one core (aim: under 15 %)")
         if not args.no_baseline:
             d = bench_driver(folder, args.duration)

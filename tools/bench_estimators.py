@@ -52,12 +52,31 @@ def cases(data: SampleBatch, fixed: SampleBatch) -> list[Case]:
 
 
 def cpu_best(fn, repeats=3) -> float:
+    """The least CPU time of `repeats` calls of fn."""
     best = float("inf")
     for _ in range(repeats):
         t0 = time.process_time()
         fn()
         best = min(best, time.process_time() - t0)
     return best
+
+
+def baseline_pass(data: SampleBatch) -> None:
+    """One pass over the arrays the estimators read, writing an array of the same size."""
+    for i in range(0, len(data), CHUNK):
+        for arr in (data.t_s[i:i + CHUNK], data.seq[i:i + CHUNK], data.angle_rad[i:i + CHUNK],
+                    data.accel_m_s2[i:i + CHUNK]):
+            np.cumsum(arr, axis=0)
+
+
+def offline_pass(name: str, rig, batch: SampleBatch, params: dict | None = None):
+    """A function running method `name` over the batch as `rig reprocess` does (CHUNK rows at a time)."""
+    def go():
+        est = make_estimator(name, rig, **(params or {}))
+        for i in range(0, len(batch), CHUNK):
+            est.update(batch.slice(i, i + CHUNK))
+        est.finish()
+    return go
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,29 +98,14 @@ def main(argv: list[str] | None = None) -> int:
     n = len(data)
     print(f"data: {seconds:g} s of white-noise-4k, {n} rows of 3 discs ({rig.odr_hz:g} rows/s)")
 
-    def baseline() -> None:
-        """One pass over the arrays the estimators read, writing an array of the same size."""
-        for i in range(0, n, CHUNK):
-            for arr in (data.t_s[i:i + CHUNK], data.seq[i:i + CHUNK], data.angle_rad[i:i + CHUNK],
-                        data.accel_m_s2[i:i + CHUNK]):
-                np.cumsum(arr, axis=0)
-
-    def offline(case: Case):
-        def go():
-            est = make_estimator(case.spec.name, rig, **case.params)
-            for i in range(0, n, CHUNK):
-                est.update(case.batch.slice(i, i + CHUNK))
-            est.finish()
-        return go
-
     all_cases = cases(data, fixed)
     for case in all_cases:  # compile (numba caches to disk) before timing
         make_estimator(case.spec.name, rig, **case.params).update(case.batch.slice(0, 20000))
-    base_s = cpu_best(baseline, 5)
+    base_s = cpu_best(lambda: baseline_pass(data), 5)
     print(f"\nbaseline (np.cumsum over t, seq, angle, accel): {n / base_s / 1e6:6.2f} M rows/s")
     print("offline throughput (rows of 3 discs per CPU second; x3 for disc samples):")
     for case in all_cases:
-        s = cpu_best(offline(case))
+        s = cpu_best(offline_pass(case.spec.name, rig, case.batch, case.params))
         rows = n / s
         target = (f"  20 M/s target: rows {'met' if rows >= TARGET_ROWS_S else 'NOT met'}, disc samples "
                   f"{'met' if 3 * rows >= TARGET_ROWS_S else 'NOT met'}")
