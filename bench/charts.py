@@ -82,7 +82,7 @@ def _panel(ax, recs: list[dict], x: Axis, y: Axis = FULL_BAND) -> tuple:
     ax.set_xscale("log")
     ax.set_yscale("log")
     if any(_offline(r, x) for r in recs):
-        ax.set_xlim(right=offline_at * math.sqrt(OFFLINE_GAP))
+        ax.set_xlim(right=offline_at * OFFLINE_GAP)
     ax.set_xlabel(x.label)
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
     return labels
