@@ -3,18 +3,19 @@ settling after a 1 m/s^2 step added to the scene's motion) and accuracy (RMS err
 Cramer-Rao bound)."""
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
+from cluster import Task, Where, connect, run_tasks, values
 
 from .configs import Config, bench_configs
 from .machine import machine_info
 from .metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s, span_s, step_response
 from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up, yardstick_rows_per_s
-from .scenes import SimRun, StepTest, build_scene, simulate, step_test
+from .scenes import STEP_AT_S, SimRun, StepTest, build_scene, simulate, step_test
 
 BENCH_SCENES = ("white-noise-4k", "quadcopter", "paper-table1")
 QUICK_DURATION_S = {"white-noise-4k": 10.0, "quadcopter": 12.0, "paper-table1": 20.0}
@@ -25,20 +26,24 @@ FINE_ROWS = {"fixed": 8, "quarter-turn": 1}
 
 @dataclass(frozen=True)
 class BenchPlan:
-    """What a benchmark run covers: the configurations and how many timed passes each gets."""
+    """What a benchmark run covers: the configurations, how many timed passes each gets, and
+    the scenes (name, length in seconds or None for the scene file's own)."""
 
     quick: bool
     repeats: int
     configs: list[Config]
+    scenes: tuple[tuple[str, float | None], ...] = tuple((name, None) for name in BENCH_SCENES)
+    step_at_s: float = STEP_AT_S
 
 
 def plan(quick: bool) -> BenchPlan:
-    """The full grid (five timed passes) or the quick one (three)."""
-    return BenchPlan(quick, 3 if quick else 5, bench_configs(quick))
+    """The full grid (five timed passes) or the quick one (three, shorter scenes)."""
+    scenes = tuple((name, QUICK_DURATION_S[name] if quick else None) for name in BENCH_SCENES)
+    return BenchPlan(quick, 3 if quick else 5, bench_configs(quick), scenes)
 
 
 def sampling_key(run: SimRun) -> str:
-    """Which step scene a run's latency comes from: the one with the same sampling."""
+    """A run's sampling, which sets the chunk size fed after the step (FINE_ROWS)."""
     return "quarter-turn" if run.scene.rig.quarter_turn else "fixed"
 
 
@@ -57,7 +62,7 @@ def latency(cfg: Config, test: StepTest) -> tuple[float, float]:
 
 
 def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: int, machine: dict) -> dict:
-    """One results.json record: cfg on one scene, with the latency measured on its step scene."""
+    """One results.json record: cfg on one scene, with the latency measured on its step test."""
     out = run_config(cfg, run)
     speed = throughput_samples_per_s(cfg, run, repeats)
     err, valid_fraction = scored(out.estimates, run)
@@ -87,23 +92,43 @@ def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: i
     }
 
 
-def run_bench(quick: bool = False, *, progress: bool = True) -> list[dict]:
-    """All records of the benchmark (one per configuration and scene)."""
+@functools.lru_cache(maxsize=4)
+def scene_run(name: str, duration_s: float | None) -> SimRun:
+    """A bench scene simulated whole, once per process (the same in every process: seeded)."""
+    return simulate(name, build_scene(name, {"duration_s": duration_s} if duration_s is not None else None))
+
+
+@functools.lru_cache(maxsize=4)
+def scene_step_test(name: str, at_s: float) -> StepTest:
+    """A bench scene's step test (the scene file's own length cut to the test's), once per process."""
+    return step_test(name, build_scene(name), at_s)
+
+
+@functools.lru_cache(maxsize=1)
+def machine(repeats: int) -> dict:
+    """This machine and its yardstick, measured once per process (a cluster's records each say
+    where their throughput was timed)."""
+    return dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(repeats))
+
+
+def config_records(cfg: Config, p: BenchPlan) -> list[dict]:
+    """One task: cfg's records on every scene of the plan, each with its latency on that scene's
+    step test."""
+    runs = [scene_run(name, duration_s) for name, duration_s in p.scenes]
+    measured = machine(p.repeats)
+    warm_up(cfg, runs[0])
+    return [record(cfg, run, *latency(cfg, scene_step_test(run.name, p.step_at_s)), p.repeats, measured)
+            for run in runs]
+
+
+def run_bench(quick: bool = False, *, progress: bool = True, where: Where = Where()) -> list[dict]:
+    """All records of the benchmark (one per configuration and scene, in the plan's order),
+    each configuration a task run where `where` says."""
     p = plan(quick)
-    machine = dict(machine_info(), yardstick_rows_per_s=yardstick_rows_per_s(p.repeats))
-    scenes = {name: build_scene(name) for name in BENCH_SCENES}
-    runs = [simulate(name, build_scene(name, {"duration_s": QUICK_DURATION_S[name]}) if quick else scene)
-            for name, scene in scenes.items()]
-    tests = {name: step_test(name, scene) for name, scene in scenes.items()}
-    records = []
-    with tqdm(total=len(p.configs) * len(runs), unit="run", desc="rig bench", disable=None if progress else True) as bar:
-        for cfg in p.configs:
-            warm_up(cfg, runs[0])
-            for run in runs:
-                bar.set_postfix_str(f"{cfg.label} on {run.name}")
-                records.append(record(cfg, run, *latency(cfg, tests[run.name]), p.repeats, machine))
-                bar.update()
-    return records
+    tasks = [Task(cfg.label, config_records, (cfg, p)) for cfg in p.configs]
+    with connect(where, n_tasks=len(tasks), what="rig bench") as pool:
+        outcomes = run_tasks(pool, tasks, progress=progress, desc="rig bench", unit="config")
+    return [r for records in values(outcomes) for r in records]
 
 
 def write_results(results, path: Path) -> None:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from cluster import Where
+
 from .configs import Config, bench_methods, config
 from .machine import machine_info, machine_line
 from .motion_report import definitions, ratio_matrix, scene_table
@@ -76,10 +78,10 @@ def real_flight_markdown(records: list[dict], notes: dict[str, str], skipped: li
 
 
 def write_real_flight(out_dir: Path, figures: Path, command: str, quick: bool = False,
-                      progress: bool = True) -> tuple[list[Path], list[str]]:
+                      progress: bool = True, where: Where = Where()) -> tuple[list[Path], list[str]]:
     """docs/real-flight.md and its error-spectrum chart; (the files written, the scenes skipped)."""
     pairs = real_flight_configs()
-    motion = run_motion([cfg for cfg, _ in pairs], quick, trade=False, progress=progress)
+    motion = run_motion([cfg for cfg, _ in pairs], quick, trade=False, progress=progress, where=where)
     machine = machine_line(machine_info())
     charts = motion_charts(motion, machine, figures, psd_name="real-flight-error-psd.png", pareto=False)
     path = out_dir / "real-flight.md"

@@ -13,12 +13,13 @@ error spectra of every method's defaults; the disc-rate/radius trade.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm import tqdm
 
+from cluster import Task, Where, connect, run_tasks, values
 from estimator import Inputs
 
 from .benchmark import latency
@@ -26,7 +27,7 @@ from .configs import Config, bench_methods, config
 from .inband import band_edge_hz, compare, error_psd, grid
 from .metrics import rms, scored
 from .runner import run_config, warm_up
-from .scenes import SCENES_DIR, SimRun, build_scene, scene_toml, simulate, step_test
+from .scenes import SCENES_DIR, STEP_AT_S, SimRun, StepTest, build_scene, scene_toml, simulate, step_test
 
 REFERENCE = config("quarter-turn")
 """The paper's method: every ratio is to it."""
@@ -39,6 +40,8 @@ TRADE_DURATION_S = {False: 30.0, True: 10.0}
 """The trade's flight length (full, quick)."""
 TRADE_SEED = 101
 TRADE_SCENE = f"scenes/flight.toml, seed {TRADE_SEED}"
+STEP_TEST_AT_S = STEP_AT_S
+"""Where each scene's step test puts its step."""
 
 
 @dataclass(frozen=True)
@@ -60,10 +63,13 @@ class MotionScene:
         return (f"{self.name}: skipped: its record {(SCENES_DIR / record).resolve()} is not here (the real "
                 "flight logs are kept outside the repository, in ../shared/data/real_flights)")
 
-    def run(self, quick: bool) -> SimRun:
-        scene = build_scene(self.file, {"seed": self.seed} if self.seed is not None else None,
-                            {"duration_s": QUICK_DURATION_S} if quick else None)
-        return simulate(self.name, scene)
+    def scene(self, duration_s: float | None = None):
+        """The scene file with this seed (and cut to duration_s if given)."""
+        return build_scene(self.file, {"seed": self.seed} if self.seed is not None else None,
+                           {"duration_s": duration_s} if duration_s is not None else None)
+
+    def run(self, duration_s: float | None = None) -> SimRun:
+        return simulate(self.name, self.scene(duration_s))
 
 
 MOTION_SCENES = (MotionScene("real-flight"), MotionScene("flight", 101), MotionScene("flight", 7),
@@ -142,21 +148,56 @@ def disc_configs() -> list[Config]:
     return [config(s.name) for s in bench_methods() if s.inputs is Inputs.DISCS]
 
 
-def trade_records(quick: bool, bar) -> list[dict]:
-    """In-band error of each disc method against quarter-turn on a flight at each disc rate."""
+def trade_records(rate_rad_s: float, duration_s: float, configs: list[Config]) -> list[dict]:
+    """One task: in-band error of each disc method against quarter-turn on a flight at one disc rate."""
+    run = simulate(f"flight at {rate_rad_s:g} rad/s", trade_scene(rate_rad_s, duration_s))
+    reference = run_config(REFERENCE, run).estimates
     out = []
-    for w in DISC_RATES_RAD_S:
-        run = simulate(f"flight at {w:g} rad/s", trade_scene(w, TRADE_DURATION_S[quick]))
-        reference = run_config(REFERENCE, run).estimates
-        for cfg in disc_configs():
-            bar.set_postfix_str(f"{cfg.label} at {w:g} rad/s")
-            inband = compare(run, run_config(cfg, run).estimates, reference)
-            out.append({"method": cfg.method, "label": cfg.label, "disc_rate_rad_s": w,
-                        "radius_m": run.scene.discs[0].radius_m, "band_edge_hz": band_edge_hz(run),
-                        "inband_rms_m_s2": _total(inband.rms_m_s2), "inband_rms_axes_m_s2": _axes(inband.rms_m_s2),
-                        "inband_ratio_axes": _axes(inband.ratio), "coverage": inband.coverage})
-            bar.update()
+    for cfg in configs:
+        inband = compare(run, run_config(cfg, run).estimates, reference)
+        out.append({"method": cfg.method, "label": cfg.label, "disc_rate_rad_s": rate_rad_s,
+                    "radius_m": run.scene.discs[0].radius_m, "band_edge_hz": band_edge_hz(run),
+                    "inband_rms_m_s2": _total(inband.rms_m_s2), "inband_rms_axes_m_s2": _axes(inband.rms_m_s2),
+                    "inband_ratio_axes": _axes(inband.ratio), "coverage": inband.coverage})
     return out
+
+
+@functools.lru_cache(maxsize=len(MOTION_SCENES))
+def scene_run(ms: MotionScene, duration_s: float | None) -> SimRun:
+    """A real-motion scene simulated whole (cut to duration_s if given), once per process."""
+    return ms.run(duration_s)
+
+
+@functools.lru_cache(maxsize=len(MOTION_SCENES))
+def scene_step_test(ms: MotionScene, at_s: float) -> StepTest:
+    """A real-motion scene's step test, once per process."""
+    return step_test(ms.name, ms.scene(), at_s)
+
+
+@functools.lru_cache(maxsize=len(MOTION_SCENES))
+def scene_reference(ms: MotionScene, duration_s: float | None):
+    """Quarter-turn's estimates on a scene, once per process (every ratio's denominator)."""
+    return run_config(REFERENCE, scene_run(ms, duration_s)).estimates
+
+
+_WARMED: set[Config] = set()
+"""The configurations whose kernels this process has compiled (or loaded from numba's cache)."""
+
+
+def scene_config(ms: MotionScene, cfg: Config, duration_s: float | None, at_s: float,
+                 with_psd: bool) -> tuple[dict, dict | None]:
+    """One task: cfg's record on one scene, and its error spectrum if `with_psd`."""
+    run = scene_run(ms, duration_s)
+    if cfg not in _WARMED:  # compiled before anything is timed
+        warm_up(cfg, run)
+        _WARMED.add(cfg)
+    record, est = motion_record(cfg, run, scene_reference(ms, duration_s), latency(cfg, scene_step_test(ms, at_s)))
+    return record, psd_entry(run, cfg, est) if with_psd else None
+
+
+def scene_truth_psd(ms: MotionScene, duration_s: float | None) -> dict:
+    """One task: the truth's spectrum on one scene."""
+    return truth_psd(scene_run(ms, duration_s))
 
 
 @dataclass
@@ -173,29 +214,26 @@ class MotionResults:
         return {"records": self.records, "psd": self.psd, "disc_rate_trade": self.trade, "skipped": self.skipped}
 
 
-def run_motion(configs: list[Config], quick: bool, *, trade: bool = True, progress: bool = True) -> MotionResults:
-    """Every configuration on every real-motion scene that can run here (and the trade)."""
+def run_motion(configs: list[Config], quick: bool, *, trade: bool = True, progress: bool = True,
+               where: Where = Where()) -> MotionResults:
+    """Every configuration on every real-motion scene that can run here (and the trade), each
+    configuration on each scene (and each disc rate of the trade) a task run where `where` says."""
     scenes, skipped = scenes_here()
     defaults = set(default_configs())
-    total = len(configs) * len(scenes) + (len(DISC_RATES_RAD_S) * len(disc_configs()) if trade else 0)
-    records, psd = [], {}
-    warmed = False
-    with tqdm(total=total, unit="run", desc="real motion", disable=None if progress else True) as bar:
-        for ms in scenes:
-            run = ms.run(quick)
-            test = step_test(ms.name, build_scene(ms.file, {"seed": ms.seed} if ms.seed is not None else None))
-            for cfg in configs if not warmed else ():  # compile every kernel before anything is timed
-                warm_up(cfg, run)
-            warmed = True
-            reference = run_config(REFERENCE, run).estimates
-            if ms.name in PSD_SCENES:
-                psd[ms.name] = {"truth": truth_psd(run)}
-            for cfg in configs:
-                bar.set_postfix_str(f"{cfg.label} on {ms.name}")
-                record, est = motion_record(cfg, run, reference, latency(cfg, test))
-                records.append(record)
-                if ms.name in PSD_SCENES and cfg in defaults:
-                    psd[ms.name][cfg.label] = psd_entry(run, cfg, est)
-                bar.update()
-        trade_out = trade_records(quick, bar) if trade else []
-    return MotionResults(records, psd, trade_out, skipped)
+    duration_s = QUICK_DURATION_S if quick else None
+    runs = [Task(f"{cfg.label} on {ms.name}", scene_config,
+                 (ms, cfg, duration_s, STEP_TEST_AT_S, ms.name in PSD_SCENES and cfg in defaults))
+            for ms in scenes for cfg in configs]
+    truths = [Task(f"truth spectrum of {ms.name}", scene_truth_psd, (ms, duration_s))
+              for ms in scenes if ms.name in PSD_SCENES]
+    rates = [Task(f"disc-rate trade at {w:g} rad/s", trade_records, (w, TRADE_DURATION_S[quick], disc_configs()))
+             for w in (DISC_RATES_RAD_S if trade else ())]
+    tasks = runs + truths + rates
+    with connect(where, n_tasks=len(tasks), what="the real-motion benchmark") as pool:
+        out = values(run_tasks(pool, tasks, progress=progress, desc="real motion", unit="run"))
+    results, truth_out, trade_out = out[:len(runs)], out[len(runs):len(runs) + len(truths)], out[len(runs) + len(truths):]
+    psd = {task.args[0].name: {"truth": value} for task, value in zip(truths, truth_out)}
+    for (record, entry), task in zip(results, runs):
+        if entry is not None:
+            psd[record["scene"]][task.args[1].label] = entry
+    return MotionResults([record for record, _ in results], psd, [r for rs in trade_out for r in rs], skipped)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cluster import Where
+
 from . import benchmark
 from .charts import write_charts, write_motion_charts
 from .machine import machine_line
@@ -24,10 +26,12 @@ def motion_charts(motion: MotionResults, machine: str, figures: Path, psd_name: 
     return out
 
 
-def write_bench(out: Path, figures: Path, quick: bool, command: str, progress: bool = True) -> tuple[list[Path], list[str]]:
-    """Run everything; (the files written, a message for each real-motion scene skipped)."""
-    records = benchmark.run_bench(quick, progress=progress)
-    motion = run_motion(benchmark.plan(quick).configs, quick, progress=progress)
+def write_bench(out: Path, figures: Path, quick: bool, command: str, progress: bool = True,
+                where: Where = Where()) -> tuple[list[Path], list[str]]:
+    """Run everything, the tasks where `where` says; (the files written, a message for each
+    real-motion scene skipped)."""
+    records = benchmark.run_bench(quick, progress=progress, where=where)
+    motion = run_motion(benchmark.plan(quick).configs, quick, progress=progress, where=where)
     results = out / "results.json"
     benchmark.write_results({"standard": records, "real_motion": motion.as_dict()}, results)
     machine = machine_line(records[0]["machine"])

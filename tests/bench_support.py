@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from bench import realmotion
 from bench.configs import config
-from bench.scenes import step_test
 
 
 def shorten_motion(monkeypatch, *, step_at_s: float = 1.0) -> None:
@@ -15,4 +14,4 @@ def shorten_motion(monkeypatch, *, step_at_s: float = 1.0) -> None:
     monkeypatch.setattr(realmotion, "DISC_RATES_RAD_S", (100.0, 200.0))
     monkeypatch.setattr(realmotion, "TRADE_DURATION_S", {True: 6.0, False: 6.0})
     monkeypatch.setattr(realmotion, "disc_configs", lambda: [config("quarter-turn"), config("demod", window_turns=1)])
-    monkeypatch.setattr(realmotion, "step_test", lambda name, scene: step_test(name, scene, at_s=step_at_s))
+    monkeypatch.setattr(realmotion, "STEP_TEST_AT_S", step_at_s)

@@ -16,7 +16,7 @@ from bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
 from bench.pareto import pareto_front
 from bench.runner import run_config
 from bench_support import shorten_motion
-from bench.scenes import STEP_AFTER_S, STEP_AT_S, STEP_M_S2, build_scene, simulate, standard_step_test, step_test
+from bench.scenes import STEP_AFTER_S, STEP_AT_S, STEP_M_S2, build_scene, simulate, standard_step_test
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 REQUIRED = {"method", "params", "scene", "samples_per_s", "latency_s", "rms_error_m_s2", "crb_ratio",
@@ -117,10 +117,8 @@ def test_demod_on_white_noise_is_near_the_bound_and_quarter_turn_far_above_it(wh
 def small_plan(monkeypatch):
     """A two-configuration, short-scene benchmark (the full grid is for the command itself)."""
     cfgs = [config("demod", window_turns=1), config("strapdown", rate_hz=100.0)]
-    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs))
-    monkeypatch.setattr(benchmark, "step_test", lambda name, scene: step_test(name, scene, at_s=1.0))
-    monkeypatch.setattr(benchmark, "QUICK_DURATION_S", {"white-noise-4k": 3.0, "quadcopter": 3.0,
-                                                        "paper-table1": 5.0})
+    scenes = (("white-noise-4k", 3.0), ("quadcopter", 3.0), ("paper-table1", 5.0))
+    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 2, cfgs, scenes, 1.0))
     shorten_motion(monkeypatch)
 
 

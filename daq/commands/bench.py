@@ -8,6 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from cluster import add_arguments as add_cluster_arguments, where_from_args
 from rigcore.errors import UserError
 
 HELP = "benchmark the estimators: throughput, latency and accuracy (results.json, charts)"
@@ -21,6 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--real-flight", action="store_true",
                    help="instead: the main configurations on the PX4 record and generated flights into "
                         "DIR/real-flight.md (in band, full band, latency, error spectra)")
+    add_cluster_arguments(p, "configurations")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -39,17 +41,18 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    where = where_from_args(args)
     out = _directory(args.output, "-o")
     figures = _directory(args.figures, "--figures") if args.figures else out
     command = _command(args)
     if args.real_flight:
         from bench.real_flight import write_real_flight
 
-        paths, skipped = write_real_flight(out, figures, command, args.quick, progress=not args.quiet)
+        paths, skipped = write_real_flight(out, figures, command, args.quick, progress=not args.quiet, where=where)
     else:
         from bench.suite import write_bench
 
-        paths, skipped = write_bench(out, figures, args.quick, command, progress=not args.quiet)
+        paths, skipped = write_bench(out, figures, args.quick, command, progress=not args.quiet, where=where)
     for message in skipped:
         print(f"rig bench: {message}", file=sys.stderr)
     for path in paths:
