@@ -66,6 +66,7 @@ def filtered_error(run: SimRun, t_s: np.ndarray, accel: np.ndarray, valid: np.nd
         out[inside] = sosfiltfilt(sos, err, axis=0)[inside - k0]
     return out
 
+
 @dataclass(frozen=True)
 class InBand:
     """A method's in-band RMS error per axis next to the reference's on the same grid points."""
