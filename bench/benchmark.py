@@ -1,5 +1,6 @@
 """`rig bench`: every configuration on the standard scenes; throughput, latency (group delay and
-settling after a 1 m/s^2 step) and accuracy (RMS error, ratio to the Cramer-Rao bound)."""
+settling after a 1 m/s^2 step added to the scene's motion) and accuracy (RMS error, ratio to the
+Cramer-Rao bound)."""
 from __future__ import annotations
 
 import functools
@@ -14,7 +15,7 @@ from .configs import Config, bench_configs
 from .machine import machine_info
 from .metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s, span_s, step_response
 from .runner import run_config, run_scheduled, throughput_samples_per_s, warm_up, yardstick_rows_per_s
-from .scenes import STEP_AT_S, STEP_DURATION_S, SimRun, build_scene, simulate, step_run
+from .scenes import STEP_AT_S, SimRun, StepTest, build_scene, simulate, step_test
 
 BENCH_SCENES = ("white-noise-4k", "quadcopter", "paper-table1")
 QUICK_DURATION_S = {"white-noise-4k": 10.0, "quadcopter": 12.0, "paper-table1": 20.0}
@@ -32,7 +33,7 @@ class BenchPlan:
     repeats: int
     configs: list[Config]
     scenes: tuple[tuple[str, float | None], ...] = tuple((name, None) for name in BENCH_SCENES)
-    step_duration_s: float = STEP_DURATION_S
+    step_at_s: float = STEP_AT_S
 
 
 def plan(quick: bool) -> BenchPlan:
@@ -42,22 +43,26 @@ def plan(quick: bool) -> BenchPlan:
 
 
 def sampling_key(run: SimRun) -> str:
-    """Which step scene a run's latency comes from: the one with the same sampling."""
+    """A run's sampling, which sets the chunk size fed after the step (FINE_ROWS)."""
     return "quarter-turn" if run.scene.rig.quarter_turn else "fixed"
 
 
-def latency(cfg: Config, step: SimRun) -> tuple[float, float]:
-    """(group delay, settling time) of cfg on a step scene."""
-    fine = FINE_ROWS[sampling_key(step)]
-    out = run_scheduled(cfg, step, [(STEP_AT_S - 0.05, fine), (STEP_AT_S + 1.5, 32 * fine)])
-    t_av, resp = step_response(out, step)
+def latency(cfg: Config, test: StepTest) -> tuple[float, float]:
+    """(group delay, settling time) of cfg on a step test: both runs fed in small chunks around
+    the step, each estimate timed when update() returns it (NaN for a method that returns
+    everything at finish())."""
+    fine = FINE_ROWS[sampling_key(test.background)]
+    schedule = [(test.at_s - 0.05, fine), (test.at_s + 1.5, 32 * fine)]
+    t_av, resp = step_response(run_scheduled(cfg, test.background, schedule),
+                               run_scheduled(cfg, test.stepped, schedule))
     # the chunk that returned an estimate ended up to fine - 1 rows after it became available
-    t_av = t_av - 0.5 * (fine - 1) / (step.rig.odr_hz or math.inf)
-    return group_delay_s(t_av, resp, step.duration_s), settling_s(t_av, resp)
+    t_av = t_av - 0.5 * (fine - 1) / (test.background.rig.odr_hz or math.inf)
+    return (group_delay_s(t_av, resp, test.duration_s, step_at_s=test.at_s),
+            settling_s(t_av, resp, step_at_s=test.at_s))
 
 
 def record(cfg: Config, run: SimRun, delay_s: float, settle_s: float, repeats: int, machine: dict) -> dict:
-    """One results.json record: cfg on one scene, with the latency measured on its step scene."""
+    """One results.json record: cfg on one scene, with the latency measured on its step test."""
     out = run_config(cfg, run)
     speed = throughput_samples_per_s(cfg, run, repeats)
     err, valid_fraction = scored(out.estimates, run)
@@ -93,10 +98,10 @@ def scene_run(name: str, duration_s: float | None) -> SimRun:
     return simulate(name, build_scene(name, {"duration_s": duration_s} if duration_s is not None else None))
 
 
-@functools.lru_cache(maxsize=2)
-def step_runs(duration_s: float) -> dict[str, SimRun]:
-    """The step scenes of both samplings, once per process."""
-    return {"fixed": step_run(4000.0, duration_s), "quarter-turn": step_run("quarter-turn", duration_s)}
+@functools.lru_cache(maxsize=4)
+def scene_step_test(name: str, at_s: float) -> StepTest:
+    """A bench scene's step test (the scene file's own length cut to the test's), once per process."""
+    return step_test(name, build_scene(name), at_s)
 
 
 @functools.lru_cache(maxsize=1)
@@ -107,12 +112,13 @@ def machine(repeats: int) -> dict:
 
 
 def config_records(cfg: Config, p: BenchPlan) -> list[dict]:
-    """One task: cfg's records on every scene of the plan, its latency from the step scenes."""
+    """One task: cfg's records on every scene of the plan, each with its latency on that scene's
+    step test."""
     runs = [scene_run(name, duration_s) for name, duration_s in p.scenes]
     measured = machine(p.repeats)
     warm_up(cfg, runs[0])
-    lat = {key: latency(cfg, step) for key, step in step_runs(p.step_duration_s).items()}
-    return [record(cfg, run, *lat[sampling_key(run)], p.repeats, measured) for run in runs]
+    return [record(cfg, run, *latency(cfg, scene_step_test(run.name, p.step_at_s)), p.repeats, measured)
+            for run in runs]
 
 
 def run_bench(quick: bool = False, *, progress: bool = True, where: Where = Where()) -> list[dict]:
@@ -125,8 +131,8 @@ def run_bench(quick: bool = False, *, progress: bool = True, where: Where = Wher
     return [r for records in values(outcomes) for r in records]
 
 
-def write_results(records: list[dict], path: Path) -> None:
-    """results.json: the list of records (NaN written as null)."""
+def write_results(results, path: Path) -> None:
+    """results.json (NaN written as null)."""
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return None
@@ -135,4 +141,4 @@ def write_results(records: list[dict], path: Path) -> None:
         if isinstance(v, list):
             return [clean(x) for x in v]
         return v
-    path.write_text(json.dumps([clean(r) for r in records], indent=1) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(clean(results), indent=1) + "\n", encoding="utf-8")

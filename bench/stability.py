@@ -16,7 +16,7 @@ from .conditions import Condition, conditions
 from .configs import Config, bench_methods, config
 from .metrics import crb_m2_s4, rms, scored
 from .runner import run_config, warm_up
-from .scenes import SimRun, step_run
+from .scenes import SimRun, StepTest, standard_step_test
 
 SWEEP_SETUPS: dict[str, tuple[Config, object]] = {
     "quarter-turn": (config("quarter-turn"), "quarter-turn"),
@@ -76,12 +76,12 @@ def reason_fractions(est) -> dict:
 
 
 @functools.lru_cache(maxsize=2)
-def _step(sampling) -> SimRun:
-    return step_run(sampling)
+def _step(sampling) -> StepTest:
+    return standard_step_test(sampling)
 
 
 def group_delay(method: str) -> float:
-    """One task: a sweep configuration's group delay on the step scene of its sampling (kalman's CRB span)."""
+    """One task: a sweep configuration's group delay on the step test of its sampling (kalman's CRB span)."""
     from .benchmark import latency
 
     cfg, sampling = SWEEP_METHODS[method]

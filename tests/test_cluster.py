@@ -15,8 +15,8 @@ import pytest
 import bench.benchmark as benchmark
 from bench.conditions import conditions
 from bench.configs import config
-from bench.scenes import STEP_AT_S
 from bench.stability import run_sweeps, to_json
+from bench_support import shorten_motion
 from cluster import Where
 from cluster_support import LocalDaskCluster
 from daq.cli import main
@@ -110,7 +110,8 @@ def test_a_long_log_in_spans_on_the_cluster_equals_one_whole_run(cluster, tmp_pa
 def small_plan(monkeypatch):
     cfgs = [config("demod", window_turns=1), config("quarter-turn")]
     scenes = (("white-noise-4k", 2.0), ("paper-table1", 4.0))
-    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 1, cfgs, scenes, STEP_AT_S + 1.0))
+    monkeypatch.setattr(benchmark, "plan", lambda quick: benchmark.BenchPlan(quick, 1, cfgs, scenes, 1.0))
+    shorten_motion(monkeypatch)
 
 
 def test_bench_and_stability_sweeps_on_the_cluster_equal_a_local_run(cluster, small_plan, tmp_path):
@@ -121,11 +122,18 @@ def test_bench_and_stability_sweeps_on_the_cluster_equal_a_local_run(cluster, sm
         results[where] = json.loads((out / "results.json").read_text())
         for chart in ("bench-accuracy-latency.png",):
             results[where, chart] = (out / chart).read_bytes()
-    assert len(results["here"]) == 2 * 2
-    for a, b in zip(results["cluster"], results["here"], strict=True):
+    assert len(results["here"]["standard"]) == 2 * 2
+    for a, b in zip(results["cluster"]["standard"], results["here"]["standard"], strict=True):
         assert {k: v for k, v in a.items() if k not in TIMING_FIELDS} == \
             {k: v for k, v in b.items() if k not in TIMING_FIELDS}
         assert a["samples_per_s"] > 0 and a["machine"]["yardstick_rows_per_s"] > 0
+    motion = {where: results[where]["real_motion"] for where in ("cluster", "here")}
+    assert len(motion["here"]["records"]) == 2 * (2 - len(motion["here"]["skipped"]))  # the record, one flight
+    for a, b in zip(motion["cluster"]["records"], motion["here"]["records"], strict=True):
+        assert {k: v for k, v in a.items() if k not in TIMING_FIELDS} == \
+            {k: v for k, v in b.items() if k not in TIMING_FIELDS}
+    assert {k: v for k, v in motion["cluster"].items() if k != "records"} == \
+        {k: v for k, v in motion["here"].items() if k != "records"}
     assert results["cluster", "bench-accuracy-latency.png"] == results["here", "bench-accuracy-latency.png"]
 
     sweep = {"quick": True, "only": ["ripple"], "methods": ["quarter-turn", "demod", "strapdown"],

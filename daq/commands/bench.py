@@ -1,9 +1,11 @@
-"""`rig bench`: estimator throughput, latency and accuracy on the standard scenes; or, with
---real-flight, every method's error on the real flight record (docs/real-flight.md)."""
+"""`rig bench`: estimator throughput, latency and accuracy on the standard scenes and on real motion
+(the PX4 record and generated flights: in-band and full-band error, error spectra, the disc-rate
+trade); or, with --real-flight, the main configurations on real motion (docs/real-flight.md)."""
 from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 import tempfile
 from pathlib import Path
 
@@ -16,10 +18,11 @@ HELP = "benchmark the estimators: throughput, latency and accuracy (results.json
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
                    help="output directory (created): results.json, summary.md and the charts")
-    p.add_argument("--quick", action="store_true", help="fewer configurations, shorter scenes (under 2 minutes)")
+    p.add_argument("--quick", action="store_true", help="fewer configurations, shorter scenes (a few minutes)")
     p.add_argument("--figures", type=Path, metavar="DIR", help="write the PNG charts here instead of DIR")
     p.add_argument("--real-flight", action="store_true",
-                   help="instead: each method's RMS error on scenes/real-flight.toml into DIR/real-flight.md")
+                   help="instead: the main configurations on the PX4 record and generated flights into "
+                        "DIR/real-flight.md (in band, full band, latency, error spectra)")
     p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in DIR")
     add_cluster_arguments(p, "configurations")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -64,24 +67,20 @@ def run(args: argparse.Namespace) -> int:
     figures = _directory(args.figures, "--figures") if args.figures else out
     command = _command(args)
     if not args.overwrite:
-        from bench.charts import CHARTS
+        from bench.charts import CHARTS, MOTION_CHARTS
 
         _refuse_earlier_run([out / REAL_FLIGHT] if args.real_flight else
-                            [out / RESULTS, out / SUMMARY, *(figures / name for name in CHARTS)])
+                            [out / RESULTS, out / SUMMARY, *(figures / name for name in [*CHARTS, *MOTION_CHARTS])])
     if args.real_flight:
         from bench.real_flight import write_real_flight
 
-        path = write_real_flight(out, command, progress=not args.quiet, where=where)
-        print(f"{path}: written")
-        return 0
-    from bench.benchmark import run_bench, write_results
-    from bench.charts import write_charts
-    from bench.summary import summary_markdown
+        paths, skipped = write_real_flight(out, figures, command, args.quick, progress=not args.quiet, where=where)
+    else:
+        from bench.suite import write_bench
 
-    records = run_bench(args.quick, progress=not args.quiet, where=where)
-    write_results(records, out / RESULTS)
-    charts = write_charts(records, figures)
-    (out / SUMMARY).write_text(summary_markdown(records, command, charts, out / SUMMARY), encoding="utf-8")
-    for path in [out / RESULTS, out / SUMMARY, *charts]:
+        paths, skipped = write_bench(out, figures, args.quick, command, progress=not args.quiet, where=where)
+    for message in skipped:
+        print(f"rig bench: {message}", file=sys.stderr)
+    for path in paths:
         print(f"{path}: written")
     return 0
