@@ -115,8 +115,9 @@ def white_noise() -> None:
     dm = accel_err(run("demod", rig, block, window_turns=1, rate_hz=100 / (2 * math.pi)), block)
     print(f"same raw data, one turn each: quarter-turn variance {fmt(qt.var(0))}, demod {fmt(dm.var(0))}, "
           f"ratio {fmt(qt.var(0) / dm.var(0))}")
-    kf = accel_err(run("kalman", rig, block), block)
-    print(f"kalman (defaults, 100 Hz output): variance {fmt(kf.var(0))}")
+    for m in ("kalman", "smoother"):
+        e = accel_err(run(m, rig, block), block)
+        print(f"{m} (defaults, 100 Hz output): variance {fmt(e.var(0))}")
 
 
 def trend_cost() -> None:
@@ -152,7 +153,7 @@ def trend_cost() -> None:
 def bias_drift() -> None:
     print("\n== bias-drift-600s (bias 0.5 m/s^2 + drift 0.005 m/s^3 on every sensor)")
     rig, block = simulate("bias-drift-600s")
-    for m in ("demod", "kalman", "quarter-turn"):
+    for m in ("demod", "kalman", "smoother", "quarter-turn"):
         e = accel_err(run(m, rig, block), block)
         print(f"{m}: mean error {fmt(e.mean(0))} m/s^2, RMS {fmt(np.sqrt((e ** 2).mean(0)))}")
     e = accel_err(run("strapdown", rig, block, rate_hz=1.0), block)
@@ -165,6 +166,7 @@ def rate_from_dc() -> None:
         rig, block = simulate(scene)
         rate_line(f"{scene} demod, spin reversal", rig, block)
         rate_line(f"{scene} kalman (defaults), spin reversal", rig, block, "kalman")
+        rate_line(f"{scene} smoother (defaults), spin reversal", rig, block, "smoother")
         rate_line(f"{scene} quarter-turn, spin reversal", rig, block, "quarter-turn")
     rig, block = simulate("rate-steps-bias", reversal_s=0.0)
     rate_line("rate-steps-bias without reversal, demod, at-rest calibration 4 s", rig, block, calibration_s=4.0)
