@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from daq.layout import LogReader
-from mock_support import REPO, RigMockProcess, reference_rows, scene_table, wrapped_counts_error, write_scene
+from mock_support import (REPO, RigMockProcess, no_live_estimator, reference_rows, scene_table,
+                          wrapped_counts_error, write_scene)
 
 ODR_HZ = 2000.0
 """Output data rate of the acquisition tests' scene (`scene`)."""
@@ -58,7 +59,8 @@ class AcquireProcess:
 
     def __init__(self, args: list[str]) -> None:
         env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
-        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "acquire", "--progress", *args], cwd=REPO,
+        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "acquire", "--progress",
+                                      *no_live_estimator(args)], cwd=REPO,
                                      env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.lines: list[str] = []
 

@@ -30,7 +30,7 @@ from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig
 from mock_hw.model import Simulator, load_scene
 from mock_hw.serve import virtual_rig
-from mock_support import REPO, RigMockProcess, scene_table, wrapped_counts_error, write_scene
+from mock_support import REPO, RigMockProcess, no_live_estimator, scene_table, wrapped_counts_error, write_scene
 
 RATE_RAD_S = 100.0
 """The scene's discs spin at this rate from power-up and the sessions command it: at speed
@@ -88,7 +88,7 @@ def serial_session(scene: Path, tmp_path: Path, mock_args: list[str], acquire_ar
     t0 = time.monotonic()
     try:
         acq = subprocess.run(rig_command("acquire", "--port", mock.url, "--speed", str(RATE_RAD_S), "-o", str(out),
-                                         "--quiet", *acquire_args),
+                                         "--quiet", *no_live_estimator(acquire_args)),
                              cwd=REPO, env=rig_env(), capture_output=True, text=True, timeout=GUARD_S)
         wall = time.monotonic() - t0
         _, summary, _ = mock.stop()
@@ -113,7 +113,7 @@ def can_session(scene: Path, tmp_path: Path, faults: FaultConfig, acquire_args: 
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
             rc = main(["acquire", "--can", f"virtual:{channel}{'?fd=true' if fd else ''}", "--speed", str(RATE_RAD_S),
                        "-o", str(out),
-                       "--quiet", *acquire_args])
+                       "--quiet", *no_live_estimator(acquire_args)])
         wall = time.monotonic() - t0
     finally:
         emu.stop()

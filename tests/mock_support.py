@@ -247,3 +247,11 @@ def served(kind: LinkKind, scene: Path, tmp_path: Path, address: str):
         if proc.proc.poll() is None:
             proc.proc.kill()
             proc.proc.wait()
+
+
+def no_live_estimator(acquire_args) -> list[str]:
+    """`rig acquire` options with `--method none` added unless they name a method: sessions that
+    measure links, files and faults run the emulator as fast as it goes, where a live estimator
+    would set the pace and, on a loaded machine, starve the host into the rig's watchdog."""
+    args = list(acquire_args)
+    return args if "--method" in args else [*args, "--method", "none"]

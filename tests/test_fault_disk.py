@@ -44,7 +44,7 @@ def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
     mock = RigMockProcess(scene, ["--pty", "--fast"], tmp_path / "mock.json")
     try:
         acq = subprocess.run(rig_command("acquire", "--port", mock.url, "--speed", str(RATE_RAD_S), "-o", str(out),
-                                         "--duration", "600", "--quiet"),
+                                         "--duration", "600", "--quiet", "--method", "none"),
                              cwd=REPO, env=rig_env(), capture_output=True, text=True, timeout=GUARD_S,
                              preexec_fn=file_size_limit(LIMIT_BYTES))
         _, summary, _ = mock.stop()

@@ -43,6 +43,18 @@ def account(seq: np.ndarray, log: LogReader) -> tuple[int, int]:
     return int(seq[0]), inside
 
 
+def completed(s) -> None:
+    """The duration was recorded and the discs stopped: exit 0 where every row the rig sent was
+    stored, else exit 3 with the loss line (more than the default --max-loss 0 was lost)."""
+    assert s.summary["discs_stopped"]
+    with LogReader(s.log) as log:
+        stored_rows = log.n_samples
+    if stored_rows < s.summary["rows_sent"]:
+        lost_and_said_so(s)
+    else:
+        assert s.rc == 0, s.stderr
+
+
 def completed_with_loss(s, *words: str) -> str:
     """The duration was recorded, the discs stopped, and the loss reported (exit 3, last line)."""
     assert s.summary["discs_stopped"]

@@ -5,14 +5,21 @@ firmware's dialect: `Y2`/`Y5` data bit rate, `b`/`d` frame lines) pass only once
 rate is set: without one the adapter is a classic node, deaf to FD frames."""
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 import can
+
+from wire.bus_load import frame_time_s
+from wire.can_map import CAN_BITRATE
 
 from .base import FdByteLink, Link, Transport
 from .can_outbox import CanOutbox
 from .pty import PtyTransport
 
+BUS_SLACK_S = 0.02
+"""Bus time that may go unused and still be made up (a late wake-up sends what the bus would
+have carried meanwhile): about what a CAN controller's transmit queue holds."""
 RAW_QUEUE_BYTES = 2048
 """Frames move from the CAN outbox to the serial side only while less than this is queued
 there, so that the outbox's priority order still matters."""
@@ -85,6 +92,9 @@ class SlcanLink(Link):
         self.data_bitrate: int | None = None
         """Set by `Y<n>`: the adapter then takes part in CAN FD traffic."""
         self._frames = CanOutbox()
+        self._bus_free_s = 0.0
+        """When the bus is free for the next frame (monotonic): frames leave no faster than the
+        bit rate carries them, so a rig that offers more than its bus carries overruns."""
 
     def wait(self, timeout_s: float) -> None:
         self._pump()  # so the serial side watches for room while frames wait
@@ -92,12 +102,18 @@ class SlcanLink(Link):
         self._pump()
 
     def _pump(self) -> None:
-        """Move frames to the serial side, as ASCII lines, until it has some queued that the pty
-        does not take now (then the link waits for room) or no frames are left."""
-        while self._frames and self._raw.queued_bytes() < RAW_QUEUE_BYTES:
+        """Move frames to the serial side, as ASCII lines, as the bus carries them (each holds it
+        for its bit time), until the pty has some queued that it does not take now (then the link
+        waits for room), the bus is busy, or no frames are left."""
+        now = time.monotonic()
+        while self._frames and self._raw.queued_bytes() < RAW_QUEUE_BYTES and self._bus_free_s <= now:
             lines, size = [], self._raw.queued_bytes()
-            while self._frames and size < RAW_QUEUE_BYTES:
-                line = frame_to_ascii(self._frames.popleft())
+            while self._frames and size < RAW_QUEUE_BYTES and self._bus_free_s <= now:
+                msg = self._frames.popleft()
+                bits_s = frame_time_s(bytes(msg.data), msg.is_fd, self.data_bitrate, stuffed=False,
+                                      nominal_bitrate=self.bitrate or CAN_BITRATE)
+                self._bus_free_s = max(self._bus_free_s, now - BUS_SLACK_S) + bits_s
+                line = frame_to_ascii(msg)
                 lines.append(line)
                 size += len(line)
             self._raw.send(lines)
