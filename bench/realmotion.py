@@ -231,7 +231,8 @@ def run_motion(configs: list[Config], quick: bool, *, trade: bool = True, progre
     tasks = runs + truths + rates
     with connect(where, n_tasks=len(tasks), what="the real-motion benchmark") as pool:
         out = values(run_tasks(pool, tasks, progress=progress, desc="real motion", unit="run"))
-    results, truth_out, trade_out = out[:len(runs)], out[len(runs):len(runs) + len(truths)], out[len(runs) + len(truths):]
+    n_runs, n_truths = len(runs), len(truths)
+    results, truth_out, trade_out = out[:n_runs], out[n_runs:n_runs + n_truths], out[n_runs + n_truths:]
     psd = {task.args[0].name: {"truth": value} for task, value in zip(truths, truth_out)}
     for (record, entry), task in zip(results, runs):
         if entry is not None:

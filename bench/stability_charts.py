@@ -10,8 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .configs import bench_methods  # noqa: E402
 from .conditions import DISC_HZ, Condition  # noqa: E402
+from .configs import bench_methods  # noqa: E402
 from .stability import FAIL_FACTOR, Boundary, Point  # noqa: E402
 
 

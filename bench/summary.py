@@ -39,7 +39,8 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
         "",
         "- throughput: samples (rows of three discs) per CPU second, median of repeated passes over the "
         "scene in batches of 65536 rows, one thread (CPU time of this process, so other work on the machine "
-        "counts only through shared caches and memory bandwidth); the machine's yardstick, measured the same way in the "
+        "counts only through shared caches and memory bandwidth); the machine's yardstick, measured the same "
+        "way in the "
         f"same run (numpy drawing three normals a row), is {records[0]['machine']['yardstick_rows_per_s']:.3g} "
         "rows/s, and results.json gives each throughput over it (`speed_vs_yardstick`) for comparing "
         "machines;",
@@ -104,7 +105,8 @@ def _fronts(recs: list[dict], error_key: str) -> list[str]:
     latency = [1e300 if not method_spec(r["method"]).causal and math.isnan(key(r, "latency_s")) else
                key(r, "latency_s") for r in recs]
     out = []
-    for what, xs in (("latency", np.array(latency)), ("throughput", -np.array([key(r, "samples_per_s") for r in recs]))):
+    for what, xs in (("latency", np.array(latency)),
+                     ("throughput", -np.array([key(r, "samples_per_s") for r in recs]))):
         front = pareto_front(xs, err)
         out.append(f"Pareto front, error against {what}: " + ", ".join(recs[i]["label"] for i in front) + ".")
     return out

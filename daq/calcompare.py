@@ -16,8 +16,17 @@ import numpy as np
 
 from daq.calsweep import SimulatorRig, record_sweep
 from estimator import Estimates, make_estimator
-from estimator.calibration import (Calibration, FitLimits, FitResult, Sweep, apply_calibration,
-                                   calibrated_rig_info, default_speeds, fit_calibration, schedule)
+from estimator.calibration import (
+    Calibration,
+    FitLimits,
+    FitResult,
+    Sweep,
+    apply_calibration,
+    calibrated_rig_info,
+    default_speeds,
+    fit_calibration,
+    schedule,
+)
 from mock_hw.model import Scene, Simulator
 from mock_hw.model.scene import StaticMotion
 from rigcore.constants import STANDARD_GRAVITY_M_S2

@@ -883,7 +883,8 @@ def read_estimates_attrs(path: str | os.PathLike) -> dict[str, Any]:
 _OWN_ROOT_ATTRS = ("format", "format_version", "software_version", "created_unix_s")
 
 
-def concat_estimates(parts: list[Path], dst: Path, *, overwrite: bool = False, chunk_rows: int = 65536) -> dict[str, int]:
+def concat_estimates(parts: list[Path], dst: Path, *, overwrite: bool = False,
+                     chunk_rows: int = 65536) -> dict[str, int]:
     """Write at `dst` one estimates file holding, method by method, the estimates of `parts` (the
     outputs of one run over consecutive spans of a log) in order, with the first part's
     attributes; returns the estimates per method. Streams: memory does not grow with the parts."""

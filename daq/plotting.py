@@ -164,7 +164,8 @@ def draw_log(log_path: Path, *, estimates_path: Path | None = None, truth_path: 
         ax.set_title(title, loc="left", fontsize=10)
         ax.grid(True, alpha=0.3)
     _outside_legend(axes[0], list(axes[0].get_legend_handles_labels()[0])
-                    + [Line2D([], [], color=line.get_color(), lw=0.8, ls=":", label=kind) for kind, line in marked.items()])
+                    + [Line2D([], [], color=line.get_color(), lw=0.8, ls=":", label=kind)
+                       for kind, line in marked.items()])
     _outside_legend(axes[1], axes[1].get_legend_handles_labels()[0])
     for ax, drawn in zip(axes[2:], sources.values()):
         _outside_legend(ax, [Line2D([], [], color=c, lw=1.5, label=a.upper()) for a, c in zip(AXES, COLOURS)]

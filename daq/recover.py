@@ -19,8 +19,18 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from daq.layout import (ESTIMATES_FORMAT_NAME, FORMAT_NAME, FORMAT_VERSION, LIBVER, OLD_FORMAT_VERSIONS, _get_text,
-                        _set_text, open_h5, software_version, storage_options)
+from daq.layout import (
+    ESTIMATES_FORMAT_NAME,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    LIBVER,
+    OLD_FORMAT_VERSIONS,
+    _get_text,
+    _set_text,
+    open_h5,
+    software_version,
+    storage_options,
+)
 from rigcore.errors import LogFormatError, UserError
 
 COPY_BLOCK_BYTES = 8 << 20

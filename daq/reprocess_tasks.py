@@ -55,7 +55,8 @@ def _tasks(jobs: list[LogJob], work: Callable, inline: bool, overwrite: bool, pr
     for job in jobs:
         src, dst = job.src.absolute(), job.dst.absolute()
         if job.spans is None:
-            tasks.append(Task(str(job.src), work, (src, dst, {"overwrite": overwrite, "progress": inline and progress})))
+            tasks.append(Task(str(job.src), work,
+                              (src, dst, {"overwrite": overwrite, "progress": inline and progress})))
             continue
         for k, (rows, part) in enumerate(zip(job.spans, job.parts)):
             tasks.append(Task(f"{job.src} rows {rows[0]}-{rows[1]}", work, (src, part, {

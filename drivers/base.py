@@ -14,6 +14,10 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+from drivers.stream import SampleAssembler, coalesce
+from rigcore.batch import SampleBatch
+from rigcore.errors import LinkError, RigRefused
+from rigcore.riginfo import RigInfo
 from wire import (
     PROTOCOL_VERSION,
     Ack,
@@ -31,10 +35,6 @@ from wire import (
     StopStream,
     fault_names,
 )
-from drivers.stream import SampleAssembler, coalesce
-from rigcore.batch import SampleBatch
-from rigcore.errors import LinkError, RigRefused
-from rigcore.riginfo import RigInfo
 
 HEARTBEAT_PERIOD_S = 0.1
 """The rig's watchdog trips after 500 ms without a host frame; the host sends one every 100 ms."""

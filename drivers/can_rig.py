@@ -11,12 +11,12 @@ from typing import Callable
 import can
 
 from drivers.base import RETRIES, Rig
-from wire import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
-from wire.can_map import RATE_MAX_RAD_S, rows_are_fd
 from drivers.serial_rig import one_line
 from drivers.slcan import SlcanBus
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
+from wire import CAN_BITRATE, CanDecoder, Frame, Message, encode_can
+from wire.can_map import RATE_MAX_RAD_S, rows_are_fd
 
 RECV_TIMEOUT_S = 0.02
 """A bus quiet for this long hands over the complete rows held for reassembly."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 import serial
 
 from drivers.base import DISPATCH_S, Rig
-from wire import COBS_CRC, ByteFraming, Frame, Message
 from rigcore.errors import LinkError
+from wire import COBS_CRC, ByteFraming, Frame, Message
 
 READ_TIMEOUT_S = 0.05
 """Longest a read blocks (bounds the reader thread's shutdown where cancel_read is missing)."""

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wire import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
+from wire import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
 
 WRAP = 1 << 32
 HALF = 1 << 31
@@ -99,7 +99,8 @@ class SampleAssembler:
                 reboot = start < 0
                 if start > 0:
                     s0 = self._expected + d
-                    anomalies.append(Anomaly("duplicate", f"{start} repeated rows dropped (seq {s0}..{s0 + start - 1})", start))
+                    anomalies.append(Anomaly("duplicate", f"{start} repeated rows dropped (seq {s0}..{s0 + start - 1})",
+                                             start))
             elif clock_back:
                 reboot = True
             elif d > 0 and not self._segment_start:

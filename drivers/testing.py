@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import can
 
+from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
     CanDecoder,
@@ -30,7 +31,6 @@ from wire import (
     encode,
     encode_can,
 )
-from rigcore.riginfo import RigInfo
 
 Reply = Message | Callable[[Frame], Message]
 """A reply, or a function of the received frame making one (to echo its seq and type)."""

@@ -10,7 +10,6 @@ import numpy as np
 
 from rigcore.batch import SampleBatch
 
-
 TWO_PI = 2.0 * math.pi
 PI = math.pi
 

@@ -28,8 +28,8 @@ from .spec import ChartStyle, MethodSpec
 from .statespace.blockstats import Blocks, BlockStream
 from .statespace.engine import JERK_DEFAULT, FilterState, Model, noise_variance, run_forward, tune
 from .statespace.output import consistency_ratio, hermite, inconsistent, make_estimates
-from .statespace.passes import fixed_lag
 from .statespace.params import StateSpaceParams
+from .statespace.passes import fixed_lag
 from .statespace.rest import constant_fit_stats, window_test
 
 NOISE_FALLBACK_M2_S4 = 1e-4
@@ -199,7 +199,8 @@ class KalmanEstimator(Estimator):
         jerk = tune(self.rig, p, self._model.var, blocks, rest, xatol=0.2, maxiter=10)
         self._model = Model.build(self.rig, p, self._model.var, jerk, p.angular_jerk_density)
         self._tuned_at = float(blocks.t_s[-1]) if len(blocks) else -math.inf
-        self.tuning = {"jerk_density": jerk, "tuned_at_s": self._tuned_at, "retunings": self.tuning.get("retunings", -1) + 1}
+        self.tuning = {"jerk_density": jerk, "tuned_at_s": self._tuned_at,
+                       "retunings": self.tuning.get("retunings", -1) + 1}
 
     def _filter_part(self, blocks: Blocks) -> float:
         """Filter blocks; returns their misfit (normalised innovations per sample)."""

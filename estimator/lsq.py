@@ -29,7 +29,6 @@ import numpy as np
 
 from .blocks import CENTRIPETAL, base_layout
 
-
 # a trig factor is (kind, n): kind 0 = cos n theta, 1 = sin n theta; (0, 0) is the constant 1
 
 

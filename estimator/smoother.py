@@ -18,15 +18,24 @@ from rigcore.riginfo import RigInfo
 
 from .base import Estimator
 from .estimates import Estimates
+from .grid import OutputGrid
 from .params import param
 from .spec import ChartStyle, MethodSpec
 from .statespace.blockstats import Blocks, BlockStream
-from .statespace.engine import (JERK_MIN, TUNE_ANGULAR_JERK_FACTOR, FilterState, Model, busiest_span,
-                                 noise_variance, run_backward, run_forward, tune)
+from .statespace.engine import (
+    JERK_MIN,
+    TUNE_ANGULAR_JERK_FACTOR,
+    FilterState,
+    Model,
+    busiest_span,
+    noise_variance,
+    run_backward,
+    run_forward,
+    tune,
+)
 from .statespace.output import consistency_ratio, inconsistent, interpolate, local_level, make_estimates
 from .statespace.params import StateSpaceParams
 from .statespace.rest import rest_blocks
-from .grid import OutputGrid
 
 NOISE_FALLBACK_M2_S4 = 1e-4
 NOISE_FLOOR_M2_S4 = 1e-8

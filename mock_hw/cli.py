@@ -95,7 +95,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--reboot-to", choices=("idle", "streaming"), help="state after the reboot (default idle)")
     f.add_argument("--disconnect-at", dest="disconnect_at_s", type=_time_s, metavar="S",
                    help="close the link at model time S")
-    f.add_argument("--fault-seed", type=int, metavar="N", help="seed of the injected faults (default: the scene's seed)")
+    f.add_argument("--fault-seed", type=int, metavar="N",
+                   help="seed of the injected faults (default: the scene's seed)")
     f.add_argument("--fault-log", type=Path, metavar="PATH",
                    help="write the injected-fault counters, final state and event log as JSON on exit")
     p.set_defaults(transport=DEFAULT_LINK, fast=False)
@@ -162,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
     kind, address = _link(args)
     if args.framing is not None:
         if kind.carrier is not BYTES:
-            raise UserError(f"--framing applies to byte links ({', '.join(k.option for k in SERVED if k.carrier is BYTES)}), "
+            byte_links = ", ".join(k.option for k in SERVED if k.carrier is BYTES)
+            raise UserError(f"--framing applies to byte links ({byte_links}), "
                             f"not {kind.option}")
         kind = dataclasses.replace(kind, framing=byte_framing(args.framing))
     if args.fault_log is not None:

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rigcore.batch import SampleBatch
+from rigcore.riginfo import RigInfo
 from wire import (
     PROTOCOL_VERSION,
     Ack,
@@ -31,8 +33,6 @@ from wire import (
     angle_to_counts,
     time_to_us,
 )
-from rigcore.batch import SampleBatch
-from rigcore.riginfo import RigInfo
 
 WATCHDOG_S = 0.5
 """With no valid host frame for this long, the discs are commanded to stop and the stream ends."""

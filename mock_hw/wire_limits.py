@@ -4,10 +4,10 @@ the emulator never clips or wraps a value without saying so. The one clipping le
 rig's full scale, which the firmware flags (ACCEL_SATURATED)."""
 from __future__ import annotations
 
-from wire import ACCEL_COUNTS_MAX, ENCODER_CPR_MAX, Info, encode, encode_can
-from wire.can_map import ENCODER_MAX_CPR, RATE_MAX_RAD_S
 from rigcore.errors import SceneError
 from rigcore.riginfo import RigInfo
+from wire import ACCEL_COUNTS_MAX, ENCODER_CPR_MAX, Info, encode, encode_can
+from wire.can_map import ENCODER_MAX_CPR, RATE_MAX_RAD_S
 
 STRING_BYTES_MAX = 255
 """INFO's serial number and firmware version carry a one-byte length."""

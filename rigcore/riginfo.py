@@ -75,7 +75,8 @@ def _is_int(v) -> bool:
 
 
 def _check_number(key: str, v, positive: bool) -> None:
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and (v > 0 if positive else v >= 0)
+    ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+          and (v > 0 if positive else v >= 0))
     if not ok:
         raise ValueError(f"{key}: expected a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
 

@@ -8,8 +8,14 @@ import os
 import numpy as np
 import pytest
 
-from acquire_support import scene  # noqa: F401 (the fixture)
-from acquire_support import ODR_HZ, SCENE_RATE, assert_rows_match_simulator, kinds, rig_mock
+from acquire_support import (
+    ODR_HZ,
+    SCENE_RATE,
+    assert_rows_match_simulator,
+    kinds,
+    rig_mock,
+    scene,  # noqa: F401 (the fixture)
+)
 from daq.cli import main
 from daq.layout import LogReader
 from mock_support import host_stopped_discs, scene_table, write_scene

@@ -11,11 +11,11 @@ import tomli_w
 from acquire_support import assert_rows_match_simulator, link_args, raw_counts_exact, rig_mock
 from daq.cli import main
 from daq.layout import LogReader, read_estimates
-from wire import CanId
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import virtual_rig
 from mock_support import host_stopped_discs, reference_rows, scene_table, write_scene
+from wire import CanId
 
 RATES = (100.0, -90.0, 95.0)
 DURATION_S = 1.5

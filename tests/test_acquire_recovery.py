@@ -8,15 +8,14 @@ import numpy as np
 import pytest
 
 from daq.layout import LogReader
-from daq.session import Session, StopRequest
-from daq.session import runner
+from daq.session import Session, StopRequest, runner
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionSettings
 from drivers.base import RigEvent
-from wire import Fault, State, Status
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
+from wire import Fault, State, Status
 
 ODR_HZ = 1000.0
 BATCH = 50

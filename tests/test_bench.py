@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 import bench.benchmark as benchmark
-from daq.cli import main
 from bench.configs import config
 from bench.metrics import crb_m2_s4, group_delay_s, rms, scored, settling_s
 from bench.pareto import pareto_front
 from bench.runner import run_config
-from bench_support import shorten_motion
 from bench.scenes import STEP_AFTER_S, STEP_AT_S, STEP_M_S2, build_scene, simulate, standard_step_test
+from bench_support import shorten_motion
+from daq.cli import main
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 REQUIRED = {"method", "params", "scene", "samples_per_s", "latency_s", "rms_error_m_s2", "crb_ratio",

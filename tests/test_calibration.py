@@ -10,12 +10,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration_support import (DIAGONAL_DEG, OFFSET_ERROR_DEG, SCALE_ERROR, SIGMA, TOLERANCE, TRUE_RADIUS_M,
-                                 check_against_truth, rig_table, scene, simulated_sweep, true_values)
+from calibration_support import (
+    DIAGONAL_DEG,
+    OFFSET_ERROR_DEG,
+    SCALE_ERROR,
+    SIGMA,
+    TOLERANCE,
+    TRUE_RADIUS_M,
+    check_against_truth,
+    rig_table,
+    scene,
+    simulated_sweep,
+    true_values,
+)
 from daq.calcompare import RigErrors, calibrate_simulated, compare, with_rig_errors
 from daq.calsweep import SimulatorRig, record_sweep
-from estimator.calibration import (FitLimits, apply_calibration, calibrated_rig_info, find_dwells,
-                                   fit_calibration, schedule)
+from estimator.calibration import (
+    FitLimits,
+    apply_calibration,
+    calibrated_rig_info,
+    find_dwells,
+    fit_calibration,
+    schedule,
+)
 from estimator.calibration.gravity import attitude_to_force
 from mock_hw.model import Simulator, load_scene
 from rigcore.constants import STANDARD_GRAVITY_M_S2

@@ -8,7 +8,6 @@ import dataclasses
 import io
 import json
 import subprocess
-
 import tomllib
 
 import h5py
@@ -17,8 +16,8 @@ import pytest
 import tomli_w
 
 from calibration_support import DIAGONAL_DEG, check_against_truth, rig_table, scene
-from daq.cli import main
 from daq.calfile import CalibrationFileError, read_calibration, to_toml_dict, write_calibration
+from daq.cli import main
 from daq.layout import LogReader
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.serve import virtual_rig

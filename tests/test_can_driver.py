@@ -9,10 +9,10 @@ import pytest
 
 from drivers import open_rig, parse_can_spec
 from drivers.can_rig import CanRig
-from wire import ErrorCode, Hello, Samples, SetSpeed, StartStream, State, Status, StopStream, encode_can
 from drivers.testing import CanPeer, ack, info_reply, nak
 from rigcore.errors import LinkError, RigRefused
 from rigcore.riginfo import RigInfo
+from wire import ErrorCode, Hello, Samples, SetSpeed, StartStream, State, Status, StopStream, encode_can
 
 RIG = RigInfo(serial_number="CAN-1", accel_lsb_m_s2=2**-16, encoder_cpr=4096, odr_hz=1000.0, max_rate_rad_s=120.0)
 CLOSE = [(SetSpeed((0.0, 0.0, 0.0)), [ack()]), (StopStream(), [ack()])]

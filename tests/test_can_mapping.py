@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
+from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
     CanDecoder,
@@ -27,7 +27,6 @@ from wire import (
     encode_can,
     load_dbc,
 )
-from rigcore.riginfo import RigInfo
 
 
 def make_rows(first_seq, n, seed=0):
@@ -173,7 +172,8 @@ def test_dbc_ids_and_lengths_match_the_mapping():
     "msg, expected",
     [
         (Hello(1), {"seq": 77, "protocol_version": 1}),
-        (SetSpeed((100.0, -50.5, 0.25)), {"seq": 77, "rate_x_rad_s": 100.0, "rate_y_rad_s": -50.5, "rate_z_rad_s": 0.25}),
+        (SetSpeed((100.0, -50.5, 0.25)),
+         {"seq": 77, "rate_x_rad_s": 100.0, "rate_y_rad_s": -50.5, "rate_z_rad_s": 0.25}),
         (StartStream(), {"seq": 77}),
         (StopStream(), {"seq": 77}),
         (Heartbeat(), {"seq": 77}),
@@ -217,7 +217,8 @@ def test_bus_load_table_in_the_docs():
         return 47 + 8 * n_bytes + (34 + 8 * n_bytes - 1) // 4
 
     row_bits = sum(bits(len(d)) for _, d in encode_can(make_rows(0, 1), 0))
-    control = 10 * (bits(len(encode_can(Heartbeat(), 0)[0][1])) + bits(len(encode_can(Status(State.IDLE, 0, (0, 0, 0)), 0)[0][1])))
+    control = 10 * (bits(len(encode_can(Heartbeat(), 0)[0][1]))
+                    + bits(len(encode_can(Status(State.IDLE, 0, (0, 0, 0)), 0)[0][1])))
     assert (row_bits, control) == (540, 2100)
     load = {odr: (odr * row_bits + control) / 1e6 for odr in (500, 1000, 2000, 4000)}
     assert [round(100 * v, 1) for v in load.values()] == [27.2, 54.2, 108.2, 216.2]
@@ -290,7 +291,8 @@ def test_fd_frames_decode_with_cantools():
             assert d[f"row{k}_t_us"] == sent.t_us[i]
             assert [d[f"row{k}_accel_{a}_counts"] for a in "xyz"] == list(sent.accel_counts[i])
             assert [d[f"row{k}_encoder_{a}_counts"] for a in "xyz"] == list(sent.encoder_counts[i])
-            assert [d[f"row{k}_rate_{a}_rad_s"] for a in "xyz"] == pytest.approx(list(sent.disc_rate_rad_s[i]), abs=0.005 + 1e-6)
+            assert [d[f"row{k}_rate_{a}_rad_s"] for a in "xyz"] == pytest.approx(list(sent.disc_rate_rad_s[i]),
+                                                                                 abs=0.005 + 1e-6)
 
 
 def test_fd_lost_and_repeated_frames_are_gaps_and_duplicates():

@@ -11,7 +11,6 @@ import cluster.backend as backend
 from cluster import INSTALL_HINT, Done, Failed, Pool, Task, TasksFailed, Where, run_tasks, values
 from daq.cli import main
 from rigcore.errors import LogFormatError, UserError
-
 from test_cli_sim import SCENES
 
 
@@ -35,7 +34,8 @@ def test_each_task_has_its_outcome_in_order_and_one_error_costs_only_its_task():
     assert seen == [(i, type(o)) for i, o in enumerate(out)]
     with pytest.raises(TasksFailed) as e:
         values(out)
-    assert e.value.exit_status == 2 and "2 of 5 tasks failed: t2: two.h5: corrupt; t3: ZeroDivisionError" in str(e.value)
+    assert e.value.exit_status == 2
+    assert "2 of 5 tasks failed: t2: two.h5: corrupt; t3: ZeroDivisionError" in str(e.value)
     assert values(out[:2]) == [0, 1]
 
 

@@ -20,9 +20,9 @@ import pytest
 from acquire_support import AcquireProcess, rig_mock
 from daq.commands.sim import simulate_to_log
 from daq.layout import LogReader, LogWriter
-from mock_hw.model import Simulator, load_scene
 from fault_support import GUARD_S, RATE_RAD_S, fault_scene, rig_command, rig_env
 from log_support import assert_plain_attributes
+from mock_hw.model import Simulator, load_scene
 from mock_support import scene_table, write_scene
 from rigcore.errors import LogFormatError
 from rigcore.riginfo import RigInfo
@@ -51,7 +51,8 @@ def unsafe_uses(source: str, name: str) -> list[str]:
             f = node.func
             if isinstance(f, ast.Name) and f.id in BANNED_BUILTINS:
                 found.append(f"{where}: {f.id}()")
-            elif isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and (f.value.id, f.attr) in BANNED_ATTRIBUTE_CALLS:
+            elif (isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name)
+                  and (f.value.id, f.attr) in BANNED_ATTRIBUTE_CALLS):
                 found.append(f"{where}: {f.value.id}.{f.attr}()")
             for kw in node.keywords:
                 if kw.arg == "allow_pickle" and not (isinstance(kw.value, ast.Constant) and kw.value.value is False):
@@ -138,7 +139,8 @@ GOOD_RIG = RigInfo(serial_number="R-1").to_dict()
     ({"accel_lsb_m_s2": 0}, "accel_lsb_m_s2"), ({"encoder_cpr": 4096.5}, "encoder_cpr"),
     ({"encoder_cpr": True}, "encoder_cpr"), ({"serial_number": 7}, "serial_number"),
     ({"centre_m": [[0, 0, 0], [0, 0]]}, "centre_m"), ({"odr_hz": -1.0}, "odr_hz"), ({"extra": [1]}, "extra"),
-    ({"max_rate_rad_s": float("inf")}, "max_rate_rad_s"), ({"warp_factor": 9}, "warp_factor"), ({"odr_hz": None}, "odr_hz"),
+    ({"max_rate_rad_s": float("inf")}, "max_rate_rad_s"), ({"warp_factor": 9}, "warp_factor"),
+    ({"odr_hz": None}, "odr_hz"),
 ])
 def test_a_rig_description_is_validated_on_load(tmp_path, change, key):
     path = _log_with_rig(tmp_path / "log.h5", {**GOOD_RIG, **change})

@@ -5,6 +5,10 @@ import numpy as np
 import pytest
 
 from drivers import open_rig
+from drivers.serial_rig import SerialRig
+from drivers.testing import PtyPeer, ack, info_reply, nak
+from rigcore.errors import LinkError, RigRefused
+from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
     ErrorCode,
@@ -18,10 +22,6 @@ from wire import (
     StopStream,
     encode,
 )
-from drivers.serial_rig import SerialRig
-from drivers.testing import PtyPeer, ack, info_reply, nak
-from rigcore.errors import LinkError, RigRefused
-from rigcore.riginfo import RigInfo
 
 RIG = RigInfo(serial_number="T-1", firmware_version="9.9", radius_m=(0.01, 0.02, 0.03), accel_lsb_m_s2=2**-20,
               accel_full_scale_m_s2=80.0, encoder_cpr=4096, odr_hz=4000.0, max_rate_rad_s=150.0)
@@ -35,7 +35,8 @@ def rows(first_seq, n, t0_us, accel_m_s2=(0.5, -9.75, 3.0), angle_rad=(0.0, math
     counts = np.round(np.array(accel_m_s2) / RIG.accel_lsb_m_s2)
     enc = np.round(np.array(angle_rad) * RIG.encoder_cpr / (2 * math.pi))
     t = (t0_us + DT_US * np.arange(n)) % 2**32
-    return Samples.build(first_seq, t, np.tile(counts, (n, 1)), np.tile(enc, (n, 1)), np.tile([100.0, -50.0, 25.0], (n, 1)))
+    return Samples.build(first_seq, t, np.tile(counts, (n, 1)), np.tile(enc, (n, 1)),
+                         np.tile([100.0, -50.0, 25.0], (n, 1)))
 
 
 def serial_rig(peer, **kw):
@@ -86,7 +87,8 @@ def test_session_identify_spin_stream_stop_close():
 
 
 def test_nak_raises_rig_refused_with_the_meaning():
-    script = [(Hello(), [info_reply(RIG)]), (SetSpeed((10.0, 0.0, 0.0)), [nak(ErrorCode.WRONG_STATE, "fault latched")]), *CLOSE]
+    script = [(Hello(), [info_reply(RIG)]),
+              (SetSpeed((10.0, 0.0, 0.0)), [nak(ErrorCode.WRONG_STATE, "fault latched")]), *CLOSE]
     with PtyPeer(script) as peer:
         with serial_rig(peer) as rig:
             rig.identify()

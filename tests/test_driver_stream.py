@@ -2,12 +2,11 @@
 import math
 
 import numpy as np
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 
-from wire import Samples
 from drivers.stream import SampleAssembler
 from rigcore.riginfo import RigInfo
+from wire import Samples
 
 RIG = RigInfo(accel_lsb_m_s2=0.5, encoder_cpr=8)
 WRAP = 2**32

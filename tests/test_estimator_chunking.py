@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from estimator import Estimates, Inputs, make_params, method_spec, method_specs
 from estimator_support import fixed_batch, run, run_chunked, simulate, simulate_modified

@@ -4,6 +4,7 @@ about X A_y cos + A_z sin + DC), with the DC level from the physics (bias - r (w
 r (O_p^2 + O_q^2) / 2)."""
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -12,8 +13,6 @@ from estimator.trig import sincos
 from rigcore.batch import SampleBatch
 from rigcore.errors import UserError
 from rigcore.riginfo import RigInfo
-
-import numba
 
 R_M = 0.005
 RIG = RigInfo(radius_m=(R_M, R_M, R_M), odr_hz=4000.0)

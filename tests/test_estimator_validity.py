@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator import Inputs, Invalid, method_spec, method_specs
+from estimator import Inputs, Invalid, method_specs
 from estimator_support import run, run_chunked, simulate, simulate_modified, truth_at
 from rigcore.batch import SampleBatch
 

@@ -18,9 +18,22 @@ import numpy as np
 import pytest
 
 from daq.layout import LogReader
-from fault_support import (SERIAL_ODR_HZ, Outcome, can_scene, can_session, check_rows,  # noqa: F401 (fixtures)
-                           decoder_counts, duplicate_rows, events, gap_rows, lost_and_said_so, max_gap_s, report,
-                           serial_scene, serial_session)
+from fault_support import (  # noqa: F401 (fixtures)
+    SERIAL_ODR_HZ,
+    Outcome,
+    can_scene,
+    can_session,
+    check_rows,
+    decoder_counts,
+    duplicate_rows,
+    events,
+    gap_rows,
+    lost_and_said_so,
+    max_gap_s,
+    report,
+    serial_scene,
+    serial_session,
+)
 from mock_hw.faults import FaultConfig
 from mock_support import scene_table, write_scene
 from tools.link_table import corrupted_rows
@@ -41,6 +54,12 @@ def account(seq: np.ndarray, log: LogReader) -> tuple[int, int]:
     assert gap_rows(log) == inside
     assert len(events(log, "gap")) == int(np.count_nonzero(np.diff(seq) > 1))
     return int(seq[0]), inside
+
+
+def completed(s) -> None:
+    """The session ran to its end (exit 0) and the discs stopped."""
+    assert s.rc == 0, s.stderr
+    assert s.summary["discs_stopped"]
 
 
 def completed_with_loss(s, *words: str) -> str:
@@ -76,7 +95,8 @@ def test_serial_bit_errors_reject_every_damaged_frame(serial_scene, tmp_path, be
         lost = s.summary["rows_sent"] - n
         # every row of a corrupted frame is lost; an intact frame is lost only when a corrupted
         # neighbour's delimiter was hit (the two arrive as one damaged frame)
-        assert inj["sample_rows_corrupted"] <= lost <= inj["sample_rows_corrupted"] + rows_per_frame * inj["frames_corrupted"]
+        assert (inj["sample_rows_corrupted"] <= lost
+                <= inj["sample_rows_corrupted"] + rows_per_frame * inj["frames_corrupted"])
         rejects = decoder_counts(log)
         rejected = sum(rejects.values())
         assert inj["by_class"]["stream"]["frames_corrupted"] > 3 and rejected > 0
@@ -141,7 +161,8 @@ def test_serial_bit_errors_with_rs_fec_keep_nine_rows_in_ten(serial_scene, tmp_p
     """The noisy line of the COBS/CRC case above (1e-3 per byte, here in 5 ms frames of 20 rows,
     of which about half are hit) with the rs-fec framing on both ends: one byte per 62 mended."""
     s = serial_session(serial_scene, tmp_path, ["--framing", "rs-fec", "--bit-error-rate", "1e-3", "--fault-seed", "5",
-                                                "--batch-ms", "5"], ["--framing", "rs-fec", "--duration", "3", *NO_ESTIMATOR])
+                                                "--batch-ms", "5"],
+                       ["--framing", "rs-fec", "--duration", "3", *NO_ESTIMATOR])
     completed(s)
     inj = s.summary["injected"]
     with LogReader(s.log) as log:
@@ -260,7 +281,8 @@ def test_serial_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path
 
 
 def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
-    s = can_session(can_scene, tmp_path, FaultConfig(drop_rate=DROP_RATE / 4, duplicate_rate=DUPLICATE_RATE / 4, seed=3),
+    s = can_session(can_scene, tmp_path,
+                    FaultConfig(drop_rate=DROP_RATE / 4, duplicate_rate=DUPLICATE_RATE / 4, seed=3),
                     ["--duration", "3"], "fault-dropdup")
     completed_with_loss(s, 3, "gaps (the decoder dropped", "incomplete_rows")
     inj = s.summary["injected"]
@@ -276,11 +298,13 @@ def test_can_drops_are_gaps_and_duplicates_are_removed(can_scene, tmp_path):
         stop = events(log, "stop")[-1]
         longest_gap_s = max_gap_s(log)
     report(Outcome(
-        fault=f"dropped + duplicated frames ({DROP_RATE / 4:g} + {DUPLICATE_RATE / 4:g}/CAN frame)", link="CAN (virtual)",
+        fault=f"dropped + duplicated frames ({DROP_RATE / 4:g} + {DUPLICATE_RATE / 4:g}/CAN frame)",
+        link="CAN (virtual)",
         order=21,
         injected=f"{inj['frames_dropped']} CAN frames dropped ({stream['frames_dropped']} row frames), "
                  f"{inj['frames_duplicated']} duplicated ({stream['frames_duplicated']} row frames)",
-        detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped, {stop['gaps']} gap events ({inside} rows); "
+        detected=f"{counts.get('incomplete_rows', 0)} incomplete rows dropped, "
+                 f"{stop['gaps']} gap events ({inside} rows); "
                  f"{counts.get('duplicate_frames', 0)} repeated frames removed; exit 3 (rows lost)",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"next complete row (longest gap {longest_gap_s * 1e3:.1f} ms of device time)",

@@ -17,7 +17,7 @@ import pytest
 import tomli_w
 
 from daq.layout import LogReader
-from fault_support import RATE_RAD_S, Probe, report_probe, rig_command, rig_env, serial_session
+from fault_support import Probe, report_probe, rig_command, rig_env, serial_session
 from mock_support import scene_table, write_scene
 
 pytestmark = pytest.mark.timeout(300)
@@ -82,7 +82,8 @@ REFUSED_SCENES = [
 ]
 
 
-@pytest.mark.parametrize("order, key, value, link, words", REFUSED_SCENES, ids=[f"{r[1]}{r[3]}" for r in REFUSED_SCENES])
+@pytest.mark.parametrize("order, key, value, link, words", REFUSED_SCENES,
+                         ids=[f"{r[1]}{r[3]}" for r in REFUSED_SCENES])
 def test_the_emulator_refuses_what_the_wire_cannot_carry(tmp_path, order, key, value, link, words):
     name = scene_file(tmp_path, **{key: value})
     before = files(tmp_path)
@@ -289,6 +290,6 @@ def test_inspect_reads_estimates_files_and_quarter_turn_logs(logs, name, words):
     for w in words:
         assert w in p.stdout, p.stdout
     assert "odr 0 Hz" not in p.stdout and "np.bytes_" not in p.stdout
-    line = next(l for l in p.stdout.splitlines() if words[0] in l)
+    line = next(ln for ln in p.stdout.splitlines() if words[0] in ln)
     report_probe(Probe(input=command(args), outcome=f"exit 0: `{line.strip()}`", kept="read only",
                        order=51 + (name == "qt.h5")))

@@ -26,8 +26,23 @@ import pytest
 from acquire_support import AcquireProcess, link_args, rig_mock
 from daq.layout import LogReader
 from daq.session.runner import EXIT_LOSS
-from fault_support import (GUARD_S, RATE_RAD_S, Outcome, Probe, ResettingProxy, can_session, check_rows, events,
-                           fault_scene, free_tcp_port, gap_rows, report, report_probe, rig_command, rig_env)
+from fault_support import (
+    GUARD_S,
+    RATE_RAD_S,
+    Outcome,
+    Probe,
+    ResettingProxy,
+    can_session,
+    check_rows,
+    events,
+    fault_scene,
+    free_tcp_port,
+    gap_rows,
+    report,
+    report_probe,
+    rig_command,
+    rig_env,
+)
 from mock_hw.faults import FaultConfig
 from mock_support import RigMockProcess
 

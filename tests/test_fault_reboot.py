@@ -13,8 +13,17 @@ import pytest
 
 from daq.layout import LogReader
 from daq.session.book import StreamBook
-from fault_support import (Outcome, boot_of, can_scene, can_session,  # noqa: F401 (fixtures)
-                           check_rows, events, report, serial_scene, serial_session)
+from fault_support import (  # noqa: F401 (fixtures)
+    Outcome,
+    boot_of,
+    can_scene,
+    can_session,
+    check_rows,
+    events,
+    report,
+    serial_scene,
+    serial_session,
+)
 from mock_hw.faults import FaultConfig
 from rigcore.batch import SampleBatch
 
@@ -64,7 +73,8 @@ def test_serial_reboot_streaming_on_is_a_new_segment_and_nothing_is_lost(serial_
         fault="controller reboot, streaming on", link="serial (pty)", order=30,
         injected=f"1 reboot at {REBOOT_AT_S:g} s (model row {boot[0]})",
         detected=f"1 reboot event (seq {reboot['last_seq']} -> {reboot['first_seq']}, clock back to 0); segment 1",
-        samples_sent=s.summary["rows_sent"], samples_stored=log_rows(s.log), samples_lost=s.summary["rows_sent"] - log_rows(s.log),
+        samples_sent=s.summary["rows_sent"], samples_stored=log_rows(s.log),
+        samples_lost=s.summary["rows_sent"] - log_rows(s.log),
         recovery=f"at once: {switch_s * 1e3:.1f} ms host time between the segments' batches",
         extra={"wall_s": s.wall_s}))
 
@@ -91,7 +101,8 @@ def test_serial_reboot_to_idle_reconnects_into_a_new_segment(serial_scene, tmp_p
     report(Outcome(
         fault="controller reboot, comes up idle", link="serial (pty)", order=31,
         injected=f"1 reboot at {REBOOT_AT_S:g} s (model row {boot[0]}), stream off, discs stopped",
-        detected=f"link_lost ({lost['message'].split(': ', 1)[1]}), reconnect, reboot event at the first row; segment 1",
+        detected=f"link_lost ({lost['message'].split(': ', 1)[1]}), reconnect, reboot event at the first row; "
+                 "segment 1",
         samples_sent=s.summary["rows_sent"], samples_stored=n, samples_lost=s.summary["rows_sent"] - n,
         recovery=f"{switch_s:.2f} s host time between the segments' batches (reconnected {reconnect['after_s']:.3f} s "
                  "after the link was given up)",

@@ -10,8 +10,15 @@ import time
 import numpy as np
 import pytest
 
-from acquire_support import scene  # noqa: F401 (the fixture)
-from acquire_support import ODR_HZ, SCENE_RATE, AcquireProcess, assert_rows_match_simulator, kinds, rig_mock
+from acquire_support import (
+    ODR_HZ,
+    SCENE_RATE,
+    AcquireProcess,
+    assert_rows_match_simulator,
+    kinds,
+    rig_mock,
+    scene,  # noqa: F401 (the fixture)
+)
 from daq.cli import main
 from daq.layout import LogReader
 from fault_support import Probe, report_probe

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import reedsolo
 
+from rigcore.riginfo import RigInfo
 from wire import Ack, Heartbeat, Hello, Info, Nak, Samples, SetSpeed, State, Status
 from wire.fec import BLOCK, BLOCK_DATA, HEAD, RS_FEC, FecDecoder, encode, encoded_size
-from rigcore.riginfo import RigInfo
 
 
 def samples(first: int, n: int = 20, seed: int = 0) -> Samples:

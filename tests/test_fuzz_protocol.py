@@ -16,9 +16,11 @@ import zlib
 import numpy as np
 import pytest
 from cobs import cobs
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 
+from fuzz_support import fuzz_settings
+from rigcore.errors import ProtocolError
+from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
     CanDecoder,
@@ -37,9 +39,6 @@ from wire import (
     encode_can,
 )
 from wire.messages import MESSAGE_CLASSES, unpack_payload
-from fuzz_support import fuzz_settings
-from rigcore.errors import ProtocolError
-from rigcore.riginfo import RigInfo
 
 pytestmark = pytest.mark.timeout(60)
 FUZZ = fuzz_settings(150)
@@ -179,7 +178,8 @@ def test_damaged_can_row_streams_only_yield_rows_that_were_sent(first_seq, n, se
         elif kind == "drop" and len(frames) > 1:
             del frames[i]
         elif kind == "foreign":
-            frames.insert(i, (random.Random(value).choice(KNOWN_IDS), bytearray(random.Random(pos).randbytes(value % 9))))
+            frames.insert(i, (random.Random(value).choice(KNOWN_IDS),
+                              bytearray(random.Random(pos).randbytes(value % 9))))
         elif kind == "resize":
             frames[i] = (frames[i][0], frames[i][1][: value % 8])
     dec = CanDecoder(batch_rows=8)

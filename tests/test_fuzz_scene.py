@@ -12,12 +12,11 @@ from pathlib import Path
 
 import pytest
 import tomli_w
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 
+from fuzz_support import fuzz_settings
 from mock_hw.model import Simulator, load_scene
 from mock_hw.scenes import load_mock_scene
-from fuzz_support import fuzz_settings
 from mock_support import scene_table
 from rigcore.errors import SceneError, UserError
 

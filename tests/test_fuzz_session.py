@@ -7,8 +7,7 @@ import tomllib
 
 import pytest
 import tomli_w
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 
 from daq.calfile import read_calibration
 from daq.session.options import load_settings

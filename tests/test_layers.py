@@ -76,7 +76,8 @@ def test_the_check_sees_relative_and_nested_imports(tmp_path):
     pkg = tmp_path / "mock_hw" / "sub"
     pkg.mkdir(parents=True)
     module = pkg / "m.py"
-    module.write_text("from ...drivers import open_rig\nfrom . import sibling\n\ndef f():\n    import estimator.registry\n")
+    module.write_text("from ...drivers import open_rig\nfrom . import sibling\n\n"
+                      "def f():\n    import estimator.registry\n")
     assert imported_packages(module, tmp_path) == {"drivers": 1, "mock_hw": 2, "estimator": 5}
 
 

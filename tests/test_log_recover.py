@@ -13,8 +13,16 @@ import pytest
 
 from daq.commands.sim import simulate_to_log
 from daq.layout import FORMAT_VERSION, LogReader
-from log_support import (WriterProcess, assert_same_contents, checksummed, contents, killed_log, one_error_line, rig,
-                         write_format1_log)
+from log_support import (
+    WriterProcess,
+    assert_same_contents,
+    checksummed,
+    contents,
+    killed_log,
+    one_error_line,
+    rig,
+    write_format1_log,
+)
 from mock_hw.model import load_scene
 from mock_support import scene_table, write_scene
 from rigcore.riginfo import RigInfo

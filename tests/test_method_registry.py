@@ -16,7 +16,7 @@ import pytest
 import estimator.registry as registry
 from daq.cli import main
 from daq.layout import LogReader
-from estimator import ChartStyle, Inputs, Timing, make_estimator, make_params, method_names, method_specs, register
+from estimator import ChartStyle, Timing, make_estimator, make_params, method_names, method_specs, register
 from rigcore.riginfo import RigInfo
 
 REPO = Path(__file__).resolve().parents[1]

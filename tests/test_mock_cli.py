@@ -15,11 +15,19 @@ import pytest
 import serial
 
 from daq.layout import LogReader
-from wire import Hello, Info, Samples, SetSpeed, StartStream
 from mock_hw.model import load_scene
-from mock_support import (REPO, RawSerial, RigMockProcess, reference_rows, scene_table, stream_until,
-                          wrapped_counts_error, write_scene)
+from mock_support import (
+    REPO,
+    RawSerial,
+    RigMockProcess,
+    reference_rows,
+    scene_table,
+    stream_until,
+    wrapped_counts_error,
+    write_scene,
+)
 from rigcore.batch import SampleBatch
+from wire import Hello, Info, Samples, SetSpeed, StartStream
 
 
 @pytest.fixture
@@ -107,7 +115,8 @@ def test_realtime_rows_come_as_wall_time_passes_and_are_the_simulators(scene_pat
     np.testing.assert_array_equal(np.diff(seq), 1)
     ref, info = reference_rows(scene_path, int(seq[-1]) + 1)
     np.testing.assert_array_equal(rows["t_us"], np.rint(ref.t_s[seq] * 1e6))
-    assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[seq])) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
+    assert (np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[seq]))
+            <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9))
 
 
 @pytest.mark.parametrize("by_link", [False, True], ids=["pty path", "--link"])
@@ -150,7 +159,8 @@ def test_link_is_refused_for_tcp_and_over_an_existing_path(scene_path, tmp_path)
 def test_fast_stream_is_row_for_row_what_rig_sim_writes(scene_path, tmp_path):
     log = tmp_path / "run.h5"
     sim = subprocess.run([sys.executable, "-m", "daq.cli", "sim", str(scene_path), "-o", str(log), "--quiet"],
-                         cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+                         cwd=REPO, capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
     assert sim.returncode == 0, sim.stderr
     with LogReader(log) as reader:
         written = SampleBatch.concat(list(reader.iter_batches()))
@@ -167,6 +177,7 @@ def test_fast_stream_is_row_for_row_what_rig_sim_writes(scene_path, tmp_path):
     rows = np.concatenate(got)
     assert len(rows) == len(written) > 0
     np.testing.assert_array_equal(rows["t_us"], np.rint(written.t_s * 1e6))
-    assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - written.accel_m_s2)) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
+    assert (np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - written.accel_m_s2))
+            <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9))
     enc = rows["encoder_counts"] * (2 * np.pi / info.encoder_cpr)
     assert np.max(wrapped_counts_error(enc, written.angle_rad, info.encoder_cpr)) <= 0.5 + 1e-6

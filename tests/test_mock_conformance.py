@@ -10,13 +10,24 @@ import can
 import pytest
 from cobs import cobs
 
-from wire import (
-    Ack, ErrorCode, Fault, Heartbeat, Hello, Info, Nak, Samples, SetSpeed, StartStream, State, Status,
-)
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
 from mock_support import REPLY_TIMEOUT_S, REPO, RawCan, RawSerial, reference_rows, scene_table, slcan_bus, write_scene
+from wire import (
+    Ack,
+    ErrorCode,
+    Fault,
+    Heartbeat,
+    Hello,
+    Info,
+    Nak,
+    Samples,
+    SetSpeed,
+    StartStream,
+    State,
+    Status,
+)
 
 VECTORS = json.loads((REPO / "tests" / "vectors" / "frames.json").read_text())
 SERIAL = {v["name"]: v for v in VECTORS["serial"]}
@@ -95,7 +106,8 @@ def test_serial_vectors_exchange(serial_bench, scene_path):
     c.send_bytes(vector_bytes("set_speed"))
     assert c.next(is_reply).msg == Ack(SERIAL["set_speed"]["seq"], SERIAL["set_speed"]["type"])
 
-    for name, code in (("unknown_type", ErrorCode.UNKNOWN_TYPE), ("bad_payload_set_speed_short", ErrorCode.BAD_PAYLOAD)):
+    for name, code in (("unknown_type", ErrorCode.UNKNOWN_TYPE),
+                       ("bad_payload_set_speed_short", ErrorCode.BAD_PAYLOAD)):
         c.send_bytes(vector_bytes(name))
         typ, seq = vector_head(name)
         nak = c.next(is_reply).msg

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import serial
 
-from wire import Hello, Samples, StartStream
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.faults import FaultConfig, FaultInjector
 from mock_hw.model import Simulator, load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
 from mock_support import REPLY_TIMEOUT_S, RawSerial, scene_table, stream_until, write_scene
 from rigcore.batch import SampleBatch
+from wire import Hello, Samples, StartStream
 
 ODR_HZ = 1000.0
 DURATION_S = 3.0
@@ -68,7 +68,8 @@ def assert_rows_true(seq, rows, reference, boot_index=0, boot_t_s=0.0):
     ref, info = reference
     idx = seq + boot_index
     np.testing.assert_array_equal(rows["t_us"], np.rint((ref.t_s[idx] - boot_t_s) * 1e6))
-    assert np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[idx])) <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9)
+    assert (np.max(np.abs(rows["accel_counts"] * info.accel_lsb_m_s2 - ref.accel_m_s2[idx]))
+            <= 0.5 * info.accel_lsb_m_s2 * (1 + 1e-9))
 
 
 # --- the injector on its own --------------------------------------------------------------------

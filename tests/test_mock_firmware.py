@@ -7,13 +7,26 @@ import math
 import numpy as np
 import pytest
 
-from wire import (
-    Ack, ErrorCode, Fault, Frame, Heartbeat, Hello, Info, MsgType, Nak, Samples, SetSpeed, StartStream,
-    State, Status, StopStream,
-)
 from mock_hw.firmware import WATCHDOG_S, Firmware
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
+from wire import (
+    Ack,
+    ErrorCode,
+    Fault,
+    Frame,
+    Heartbeat,
+    Hello,
+    Info,
+    MsgType,
+    Nak,
+    Samples,
+    SetSpeed,
+    StartStream,
+    State,
+    Status,
+    StopStream,
+)
 
 INFO = RigInfo(max_rate_rad_s=150.0, accel_lsb_m_s2=1e-4, accel_full_scale_m_s2=50.0, encoder_cpr=4096,
                odr_hz=1000.0)

@@ -6,13 +6,13 @@ from __future__ import annotations
 import pytest
 import serial
 
-from wire import Hello, Info
 from mock_hw.emulator import EmulatorConfig
 from mock_hw.model import load_scene
 from mock_hw.serve import EmulatorThread, make_emulator
 from mock_hw.transports.tcp import parse_host_port
 from mock_support import RawSerial, scene_table, slcan_bus, write_scene
 from rigcore.errors import UserError
+from wire import Hello, Info
 
 
 @pytest.fixture(scope="module")

@@ -8,15 +8,15 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.image  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 
+from acquire_support import rig_mock  # noqa: E402
 from daq import plotting  # noqa: E402
 from daq.cli import main  # noqa: E402
 from daq.layout import LogReader, LogWriter  # noqa: E402
 from mock_hw.model import Simulator, load_scene  # noqa: E402
-from acquire_support import rig_mock  # noqa: E402
 from mock_support import scene_table, write_scene  # noqa: E402
 
 

@@ -4,9 +4,9 @@ import struct
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
+from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
     Fault,
@@ -29,7 +29,6 @@ from wire import (
     time_to_us,
 )
 from wire.framing import MAX_FRAME
-from rigcore.riginfo import RigInfo
 
 f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 u16 = st.integers(0, 0xFFFF)
@@ -101,7 +100,8 @@ def test_decoder_never_raises_on_arbitrary_bytes(data, chunk):
 @settings(max_examples=200)
 @given(
     st.lists(rows_strategy(12).map(samples_from), min_size=1, max_size=6),
-    st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "zero"]), st.integers(0, 10**6), st.integers(1, 255)),
+    st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "zero"]), st.integers(0, 10**6),
+                       st.integers(1, 255)),
              min_size=1, max_size=6),
 )
 def test_corruption_never_yields_a_sample_that_was_not_sent(sent, damage):

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rigcore.riginfo import RigInfo
 from wire import CanDecoder, FrameDecoder, MsgType, Samples, encode, encode_can
 from wire.messages import MESSAGE_CLASSES
-from rigcore.riginfo import RigInfo
 
 VECTORS = json.loads((Path(__file__).parent / "vectors" / "frames.json").read_text())
 SERIAL_OK = [v for v in VECTORS["serial"] if v["kind"] == "ok"]
@@ -74,7 +74,8 @@ def test_all_vectors_as_one_stream_split_anywhere():
 def test_unknown_type_and_bad_payload_are_reported_for_a_nak():
     by_name = {v["name"]: v for v in SERIAL_BAD}
     dec = FrameDecoder()
-    dec.feed(bytes.fromhex(by_name["unknown_type"]["hex"]) + bytes.fromhex(by_name["bad_payload_set_speed_short"]["hex"]))
+    dec.feed(bytes.fromhex(by_name["unknown_type"]["hex"])
+             + bytes.fromhex(by_name["bad_payload_set_speed_short"]["hex"]))
     assert dec.rejected == [(0x42, 5, "unknown_types"), (0x02, 6, "bad_payloads")]
 
 

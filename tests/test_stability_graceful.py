@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from estimator import Inputs, Invalid, method_spec
 from bench.conditions import FULL_SCALE_M_S2, conditions
 from bench.configs import config
 from bench.metrics import rms, scored
 from bench.runner import run_config
 from bench.scenes import build_scene, simulate
 from bench.stability import SWEEP_METHODS
+from estimator import Inputs, Invalid, method_spec
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 
 DISC_METHODS = [m for m in SWEEP_METHODS if method_spec(m).inputs is Inputs.DISCS]

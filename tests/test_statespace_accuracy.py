@@ -12,8 +12,8 @@ import pytest
 
 from bench.configs import config
 from bench.inband import band_edge_hz, compare, filtered_error, grid
-from bench.runner import run_config
 from bench.metrics import scored
+from bench.runner import run_config
 from bench.scenes import build_scene, simulate
 
 REAL_FLIGHT_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_flights"

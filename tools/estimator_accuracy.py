@@ -202,7 +202,8 @@ def drift_sweep() -> None:
           "puts every rate step inside a reversal transient")
     for transition in (0.2, 0.01):
         for drift in (0.0, 0.01, 0.025, 0.05, 0.1):
-            rig, block = modified("rate-steps", 46.0, motion={"transition_s": transition}, sensors={"drift_m_s3": drift})
+            rig, block = modified("rate-steps", 46.0, motion={"transition_s": transition},
+                                  sensors={"drift_m_s3": drift})
             est, err, good = rate_line(f"transition {transition} s, drift {drift} m/s^3", rig, block)
             c = calm(block, est)
             first = est.t_s[np.isfinite(est.omega_rad_s).all(1)][0]

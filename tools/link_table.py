@@ -113,7 +113,8 @@ class Mock:
     def __init__(self, scene: Path, args: tuple[str, ...], log: Path, fast: bool = False) -> None:
         self.log = log
         mode = "--fast" if fast else "--realtime"
-        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "mock", "--scene", str(scene), mode, *args, "--fault-seed", "5", "--fault-log", str(log)],
+        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "mock", "--scene", str(scene), mode, *args,
+                                      "--fault-seed", "5", "--fault-log", str(log)],
                                      cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.url = self.proc.stdout.readline().strip()
         if not self.url:
@@ -242,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
           f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"rig mock --realtime -> rig acquire --speed 100 --duration {args.seconds:g}, scene {SCENE.name} "
           f"at each row's rate, 3 discs")
-    print("\n| link | rows/s of 3 discs | rows/s sustained | rows lost | rows corrupted | CPU of rig acquire (one core) | note |")
+    print("\n| link | rows/s of 3 discs | rows/s sustained | rows lost | rows corrupted "
+          "| CPU of rig acquire (one core) | note |")
     print("|---|---|---|---|---|---|---|")
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
@@ -254,8 +256,8 @@ def main(argv: list[str] | None = None) -> int:
             ok &= r.rc == 0
             lost = f"{r.lost} of {r.stored + r.lost}"
             rc = "" if r.rc == 0 else f"; exit {r.rc}"
-            print(f"| {case.name} | {case.odr_hz:g} | {r.rows_s:,.0f} | {lost} | {r.corrupted} | {r.cpu:.1%} | {r.note}{rc} |",
-                  flush=True)
+            print(f"| {case.name} | {case.odr_hz:g} | {r.rows_s:,.0f} | {lost} | {r.corrupted} | {r.cpu:.1%} "
+                  f"| {r.note}{rc} |", flush=True)
         if not args.no_trade:
             print("\nframing trade (same scene, no bit errors):\n")
             print("\n".join(framing_trade(min(args.seconds, 5.0), folder)))

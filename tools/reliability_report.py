@@ -107,7 +107,8 @@ def soak_section(minutes: float, soak: dict) -> list[str]:
         f"{soak['rows_overrun']} overrun, {soak['gaps']} gaps, {soak['decoder_errors']} decoder errors: "
         f"{'zero loss' if soak['zero_loss'] else 'LOSS'};",
         f"- resident memory of `rig acquire`: {soak['rss_after_warmup_mb']:.1f} MB after a {soak['warmup_s']:g} s "
-        f"warm-up from the recording's start, {soak['rss_growth_mb']:+.2f} MB by the end (limit {soak['rss_limit_mb']:g} MB), peak "
+        f"warm-up from the recording's start, {soak['rss_growth_mb']:+.2f} MB by the end "
+        f"(limit {soak['rss_limit_mb']:g} MB), peak "
         f"{soak['rss_peak_mb']:.1f} MB ({soak['rss_samples']} samples, one a second);",
         f"- {'PASS' if soak['pass'] else 'FAIL'}.",
     ]

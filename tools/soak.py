@@ -89,7 +89,8 @@ def record(scene: Path, rate: float, duration_s: float, tmp: Path) -> dict:
         kinds = [e["kind"] for e in log.events()]
         stop = log.events()[-1] if kinds else {}
         complete = log.complete
-    return {"rss": rss, "started_s": started_s or 0.0, "wall_s": wall_s, "returncode": acq.returncode, "stderr": err, "summary": summary, "n": n,
+    return {"rss": rss, "started_s": started_s or 0.0, "wall_s": wall_s, "returncode": acq.returncode, "stderr": err,
+            "summary": summary, "n": n,
             "seq": seq, "kinds": kinds, "stop": stop, "complete": complete, "file_mb": log_path.stat().st_size / 1e6}
 
 
@@ -121,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         "rows_overrun": summary["rows_overrun"], "gaps": kinds.count("gap"),
         "decoder_errors": kinds.count("decoder_error"), "consecutive": consecutive, "complete": r["complete"],
         "outcome": r["stop"].get("outcome"), "file_mb": r["file_mb"],
-        "recording_from_s": r["started_s"], "rss_samples": len(rss), "rss_after_warmup_mb": statistics.median(after[:WINDOW]) / 1e6 if after else None,
+        "recording_from_s": r["started_s"], "rss_samples": len(rss),
+        "rss_after_warmup_mb": statistics.median(after[:WINDOW]) / 1e6 if after else None,
         "rss_growth_mb": growth_mb, "rss_peak_mb": peak_mb, "rss_limit_mb": args.rss_limit_mb,
         "discs_stopped": summary["discs_stopped"],
     }

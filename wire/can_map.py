@@ -93,7 +93,8 @@ _ROW_TIME = struct.Struct("<HIh")
 _DISC = struct.Struct("<HiH")
 _INFO_LEN = struct.Struct("<H")
 
-_SIMPLE = {Hello: CanId.HELLO, StartStream: CanId.START_STREAM, StopStream: CanId.STOP_STREAM, Heartbeat: CanId.HEARTBEAT}
+_SIMPLE = {Hello: CanId.HELLO, StartStream: CanId.START_STREAM, StopStream: CanId.STOP_STREAM,
+           Heartbeat: CanId.HEARTBEAT}
 
 
 @functools.lru_cache(maxsize=1)
@@ -165,7 +166,8 @@ def _encode_rows(msg: Samples) -> list[tuple[int, bytes]]:
     disc_rows["seq"] = seq16[:, None]
     disc_rows["accel_counts"] = msg.accel_counts
     disc_rows["encoder_counts"] = enc
-    packed = np.concatenate([time_rows.view(np.uint8).reshape(n, 1, 8), disc_rows.view(np.uint8).reshape(n, 3, 8)], axis=1)
+    packed = np.concatenate([time_rows.view(np.uint8).reshape(n, 1, 8), disc_rows.view(np.uint8).reshape(n, 3, 8)],
+                            axis=1)
     blob = packed.tobytes()
     ids = ROW_FRAMES * n
     return [(ids[i], blob[8 * i : 8 * i + 8]) for i in range(4 * n)]
@@ -377,7 +379,8 @@ class CanDecoder:
         consecutive ones); a frame repeating rows already given is a duplicate."""
         n = FD_ROWS_IN.get(len(data))
         if n is None:
-            raise ProtocolError(f"ROWS_FD has {len(data)} bytes, expected {' or '.join(map(str, FD_ROW_BYTES.values()))}")
+            raise ProtocolError(f"ROWS_FD has {len(data)} bytes, "
+                                f"expected {' or '.join(map(str, FD_ROW_BYTES.values()))}")
         seq16 = int.from_bytes(data[:2], "little")
         ext = self._extend(seq16)
         if self._next_emit is not None and ext < self._next_emit:

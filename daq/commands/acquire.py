@@ -45,7 +45,8 @@ def _check_methods(methods: tuple[str, ...], params: dict) -> None:
     known = {p.name for m in methods for p in method_params(m)}
     for name in params:
         if name not in known:
-            raise SessionError(f"--param {name}: no parameter of {', '.join(methods)} (known: {', '.join(sorted(known))})")
+            raise SessionError(f"--param {name}: no parameter of {', '.join(methods)} "
+                               f"(known: {', '.join(sorted(known))})")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -139,7 +139,8 @@ def summary_lines(log: LogReader) -> list[str]:
         st = channel_stats(log)
         lines.append("channel        mean        std        min        max   (m/s^2)")
         for i, a in enumerate(AXES):
-            lines.append(f"disc {a}  {st['mean'][i]:10.4f} {st['std'][i]:10.4f} {st['min'][i]:10.4f} {st['max'][i]:10.4f}")
+            lines.append(f"disc {a}  {st['mean'][i]:10.4f} {st['std'][i]:10.4f} "
+                         f"{st['min'][i]:10.4f} {st['max'][i]:10.4f}")
     else:
         lines.append("samples   0")
     events = log.events()

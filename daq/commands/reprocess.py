@@ -15,8 +15,8 @@ from daq.layout import EstimatesWriter, LogReader
 from daq.logfiles import check_output
 from daq.reprocess_tasks import LogJob, execute, note, spans_of
 from estimator import Inputs, make_estimator, make_params, method_names, method_params, method_spec
-from estimator.params import parse_assignments
 from estimator.calibration import apply_calibration, calibrated_rig_info, check_rig
+from estimator.params import parse_assignments
 from rigcore.errors import UserError
 from rigcore.paths import check_input_file
 

@@ -76,7 +76,8 @@ def sample_columns(has_truth: bool, has_reference: bool) -> tuple[Column, ...]:
              Column("segment", "segment", None, "1", "segment index (one more after each reboot or reconnection)",
                     "i4")]
     if has_truth:
-        cols += _vector("truth_accel", "../truth/accel", "m/s^2", "true body specific force (with gravity)", "body axis")
+        cols += _vector("truth_accel", "../truth/accel", "m/s^2", "true body specific force (with gravity)",
+                        "body axis")
         cols += _vector("truth_omega", "../truth/omega", "rad/s", "true body rate", "body axis")
     if has_reference:
         cols += _vector("fixed_accel", "../reference/fixed_accel", "m/s^2",

@@ -16,10 +16,10 @@ import numpy as np
 
 from daq.logfiles import check_output
 from drivers import GOOD_COUNTERS, Rig, open_rig
-from wire import Fault, State
-from wire.links import byte_framing
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
+from wire import Fault, State
+from wire.links import byte_framing
 
 from .book import StreamBook
 from .canlog import CanFrameLog

@@ -139,7 +139,8 @@ class LogFeed:
         except LogFormatError as exc:
             if not self.follow:
                 raise
-            self.problem = f"waiting for {self.path}: {exc}" if self.path.exists() else f"waiting for {self.path} to appear"
+            self.problem = (f"waiting for {self.path}: {exc}" if self.path.exists()
+                            else f"waiting for {self.path} to appear")
             return False
         self.problem = ""
         log = self.log
@@ -323,6 +324,7 @@ class LogFeed:
         return LinkHealth(
             samples=self.n_samples, duration_s=duration,
             rows_per_s=(self.n_samples - 1) / duration if duration and duration > 0 else math.nan,
-            gaps=kinds["gap"], lost_rows=sum(int(e["raw"].get("missing", 0)) for e in self.events if e["kind"] == "gap"),
+            gaps=kinds["gap"],
+            lost_rows=sum(int(e["raw"].get("missing", 0)) for e in self.events if e["kind"] == "gap"),
             crc_errors=counters["crc_errors"], decoder_errors=sum(counters.values()),
             reconnections=kinds["reconnect"], reboots=kinds["reboot"], links_lost=kinds["link_lost"])

@@ -14,8 +14,17 @@ from bokeh.core.validation import silence
 from bokeh.core.validation.warnings import MISSING_RENDERERS
 from bokeh.document import Document
 from bokeh.layouts import column
-from bokeh.models import (ColumnDataSource, DataTable, Div, HoverTool, Legend, LegendItem, NumberFormatter,
-                          Range1d, TableColumn)
+from bokeh.models import (
+    ColumnDataSource,
+    DataTable,
+    Div,
+    HoverTool,
+    Legend,
+    LegendItem,
+    NumberFormatter,
+    Range1d,
+    TableColumn,
+)
 from bokeh.plotting import figure
 
 from rigcore.constants import AXES
@@ -133,7 +142,8 @@ class LivePage:
         if truth_w is not None:
             for i, a in enumerate(AXES):
                 items.append((f"truth {a.upper()}", [self.f_body.line("t", f"mean{i}", source=truth_w.cds,
-                                                                     line_color=COLOURS[i], line_width=5, line_alpha=0.3)]))
+                                                                     line_color=COLOURS[i], line_width=5,
+                                                                     line_alpha=0.3)]))
         self.body_legend = _legend(self.f_body, items)
         self._body_methods: set[str] = set()
         self.f_body.visible = truth_w is not None

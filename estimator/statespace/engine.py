@@ -14,8 +14,8 @@ from rigcore.riginfo import RigInfo
 from .blockstats import Blocks
 from .layout import NB, NX, OM
 from .params import StateSpaceParams
-from .rest import constant_fit, constant_fit_stats
 from .passes import QUADRATIC_RATE_VAR, backward_all, forward
+from .rest import constant_fit, constant_fit_stats
 
 JERK_DEFAULT = 300.0
 """Jerk density (m/s^3/sqrt(Hz)) of a filter not tuned on its record: maximum likelihood on

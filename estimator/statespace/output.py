@@ -7,7 +7,7 @@ import numpy as np
 
 from ..estimates import Estimates
 from ..flags import Invalid, bit
-from .layout import B, BD, F, FD, OM, NX
+from .layout import BD, FD, NX, OM, B, F
 from .params import StateSpaceParams
 
 _VALUE = np.r_[F:F + 3, OM:OM + 3, B:B + 3]
@@ -96,8 +96,9 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
                    bad_fit: np.ndarray, params: StateSpaceParams, gap_s: float, noise_var: np.ndarray,
                    k1: np.ndarray | None = None) -> Estimates:
     """Estimates with their flags: NaN acceleration on an axis that no turning disc with readings
-    sees, or whose standard deviation is above the limit (NOT_CONVERGED), and on every axis in a gap (GAP: no samples within a block and
-    max_gap_s; lost samples nearby only set the bit) or where the model does not fit
+    sees, or whose standard deviation is above the limit (NOT_CONVERGED), and on every axis in a gap
+    (GAP: no samples within a block and max_gap_s; lost samples nearby only set the bit) or where
+    the model does not fit
     (INCONSISTENT); NaN rate where the rate is not known to within its limit (UNCALIBRATED).
     DISC_STOPPED (a disc slower than min_rate_rad_s) and NOT_AT_SPEED (a disc's rate changing by
     more than rate_tolerance over a turn) only inform: the model holds at any disc rate and uses

@@ -48,10 +48,10 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
                 continue
             xl = x_lin[k] if use_lin else x
             measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, quadratic, beta, jac)
-            nis, l = update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d], beta, jac,
-                                 xl, use_lin, wu, ws, wa, wz)
+            nis, ll_d = update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d], beta, jac,
+                                    xl, use_lin, wu, ws, wa, wz)
             out_nis[k, d] = nis
-            ll += l
+            ll += ll_d
         if rest[k]:
             update_zero(x, p, 6, 9, var_rest_rate)
             update_zero(x, p, 9, 12, var_rest_accel)

@@ -6,8 +6,9 @@ force fluctuation per body axis, body rate per axis) is drawn on its own: a rand
 multisine whose component amplitudes follow the power spectrum 1 / (1 + (f / f_c)^2)^n
 (specific force: n = 1, f_c = accel_corner_hz; rate: n = 2, f_c = rate_corner_hz) between
 f_c / 30 and max_freq_hz (log-spaced, jittered frequencies), scaled to the channel's RMS; the
-specific force also gets flat vibration between vibration_low_hz and max_freq_hz. Any f0(t) and Omega(t) are a possible rigid-body motion, so the two need no
-coupling; alpha is the rate's exact derivative.
+specific force also gets flat vibration between vibration_low_hz and max_freq_hz. Any f0(t) and
+Omega(t) are a possible rigid-body motion, so the two need no coupling; alpha is the rate's exact
+derivative.
 """
 from __future__ import annotations
 

@@ -19,7 +19,14 @@ from .accel_errors import AccelErrors
 from .disc import DiscModel
 from .kinematics import disc_sensor_force, point_force
 from .motion import Motion
-from .noise import STREAM_DISC_NOISE, STREAM_DISC_WALK, STREAM_FIXED_NOISE, STREAM_FIXED_WALK, STREAM_JITTER, IndexedNormals
+from .noise import (
+    STREAM_DISC_NOISE,
+    STREAM_DISC_WALK,
+    STREAM_FIXED_NOISE,
+    STREAM_FIXED_WALK,
+    STREAM_JITTER,
+    IndexedNormals,
+)
 from .sampling import QUARTER, FixedRateClock, QuarterTurnClock
 from .scene import Scene
 from .sources import make_motion

@@ -5,8 +5,16 @@ from .flight import FlightMotionSource
 from .motion import ConstantMotionSource, Motion, QuadcopterMotionSource, SinesMotionSource, static_motion
 from .rate_table import RateTableMotionSource
 from .replay import ReplayMotionSource
-from .scene import (ConstantMotion, FlightMotion, MotionConfig, QuadcopterMotion, RateTableMotion, ReplayMotion, SinesMotion,
-                    StaticMotion)
+from .scene import (
+    ConstantMotion,
+    FlightMotion,
+    MotionConfig,
+    QuadcopterMotion,
+    RateTableMotion,
+    ReplayMotion,
+    SinesMotion,
+    StaticMotion,
+)
 
 
 def make_motion(cfg: MotionConfig, seed: int) -> Motion:

@@ -43,7 +43,8 @@ def s8(text: str) -> bytes:
 
 
 def ok(name: str, msg_type: int, seq: int, payload: bytes, fields: dict) -> dict:
-    return {"name": name, "hex": frame(msg_type, seq, payload).hex(), "kind": "ok", "type": msg_type, "seq": seq, "fields": fields}
+    return {"name": name, "hex": frame(msg_type, seq, payload).hex(), "kind": "ok", "type": msg_type, "seq": seq,
+            "fields": fields}
 
 
 def bad(name: str, raw: bytes, kind: str) -> dict:
@@ -86,17 +87,21 @@ def serial_vectors() -> list[dict]:
         ok("stop_stream", 0x04, 0xFFFF, b"", {}),
         ok("heartbeat", 0x05, 3, b"", {}),
         ok("info", 0x81, 0, info_payload, info),
-        ok("status_fault", 0x82, 9, struct.pack("<BH3f", 4, 0x0001, 0.5, -0.25, 0.0) + s8("watchdog: no host frame for 500 ms"),
-           {"state": 4, "fault_flags": 1, "disc_rate_rad_s": [0.5, -0.25, 0.0], "reason": "watchdog: no host frame for 500 ms"}),
+        ok("status_fault", 0x82, 9,
+           struct.pack("<BH3f", 4, 0x0001, 0.5, -0.25, 0.0) + s8("watchdog: no host frame for 500 ms"),
+           {"state": 4, "fault_flags": 1, "disc_rate_rad_s": [0.5, -0.25, 0.0],
+            "reason": "watchdog: no host frame for 500 ms"}),
         ok("status_idle", 0x82, 10, struct.pack("<BH3f", 0, 0, 0.0, 0.0, 0.0) + s8(""),
            {"state": 0, "fault_flags": 0, "disc_rate_rad_s": [0.0, 0.0, 0.0], "reason": ""}),
         ok("samples_wrapping", 0x83, 11, samples_payload, samples_fields),
-        ok("samples_empty", 0x83, 12, struct.pack("<IH", 7, 0), {"first_seq": 7, "t_us": [], "accel_counts": [], "encoder_counts": [], "disc_rate_rad_s": []}),
+        ok("samples_empty", 0x83, 12, struct.pack("<IH", 7, 0),
+           {"first_seq": 7, "t_us": [], "accel_counts": [], "encoder_counts": [], "disc_rate_rad_s": []}),
         ok("ack", 0x84, 13, struct.pack("<HB", 1, 0x02), {"ack_seq": 1, "ack_type": 2}),
         ok("nak", 0x85, 14, struct.pack("<HBB", 1, 0x02, 3) + s8("|rate| 300 > 150 rad/s"),
            {"ack_seq": 1, "ack_type": 2, "code": 3, "detail": "|rate| 300 > 150 rad/s"}),
         ok("long_payload_cobs_blocks", 0x83, 15,
-           struct.pack("<IH", 100, 8) + b"".join(struct.pack("<I3i3I3f", 1000 * i, i, -i, 0, i, i, i, 1.0, 2.0, 3.0) for i in range(8)),
+           struct.pack("<IH", 100, 8)
+           + b"".join(struct.pack("<I3i3I3f", 1000 * i, i, -i, 0, i, i, i, 1.0, 2.0, 3.0) for i in range(8)),
            {"first_seq": 100, "t_us": [1000 * i for i in range(8)], "accel_counts": [[i, -i, 0] for i in range(8)],
             "encoder_counts": [[i, i, i] for i in range(8)], "disc_rate_rad_s": [[1.0, 2.0, 3.0]] * 8}),
     ]
@@ -123,16 +128,20 @@ def can_vectors() -> list[dict]:
         return round(r / 0.01)
 
     return [
-        {"name": "hello", "id": 0x010, "data": struct.pack("<HH", 7, 1).hex(), "type": 0x01, "seq": 7, "fields": {"protocol_version": 1}},
+        {"name": "hello", "id": 0x010, "data": struct.pack("<HH", 7, 1).hex(), "type": 0x01, "seq": 7,
+         "fields": {"protocol_version": 1}},
         {"name": "set_speed", "id": 0x011, "data": struct.pack("<Hhhh", 8, rate(100.0), rate(-50.5), rate(0.25)).hex(),
          "type": 0x02, "seq": 8, "fields": {"rates_rad_s": [100.0, -50.5, 0.25]}},
         {"name": "start_stream", "id": 0x012, "data": struct.pack("<H", 9).hex(), "type": 0x03, "seq": 9, "fields": {}},
-        {"name": "stop_stream", "id": 0x013, "data": struct.pack("<H", 10).hex(), "type": 0x04, "seq": 10, "fields": {}},
+        {"name": "stop_stream", "id": 0x013, "data": struct.pack("<H", 10).hex(), "type": 0x04, "seq": 10,
+         "fields": {}},
         {"name": "heartbeat", "id": 0x014, "data": struct.pack("<H", 11).hex(), "type": 0x05, "seq": 11, "fields": {}},
-        {"name": "ack", "id": 0x020, "data": struct.pack("<HB", 8, 0x02).hex(), "type": 0x84, "seq": 0, "fields": {"ack_seq": 8, "ack_type": 2}},
+        {"name": "ack", "id": 0x020, "data": struct.pack("<HB", 8, 0x02).hex(), "type": 0x84, "seq": 0,
+         "fields": {"ack_seq": 8, "ack_type": 2}},
         {"name": "nak", "id": 0x021, "data": struct.pack("<HBB", 8, 0x02, 3).hex(), "type": 0x85, "seq": 0,
          "fields": {"ack_seq": 8, "ack_type": 2, "code": 3}},
-        {"name": "status", "id": 0x022, "data": struct.pack("<Hhhh", 4 | (0x021 << 4), rate(1.5), rate(-2.0), rate(0.0)).hex(),
+        {"name": "status", "id": 0x022,
+         "data": struct.pack("<Hhhh", 4 | (0x021 << 4), rate(1.5), rate(-2.0), rate(0.0)).hex(),
          "type": 0x82, "seq": 0, "fields": {"state": 4, "fault_flags": 0x021, "disc_rate_rad_s": [1.5, -2.0, 0.0]}},
     ]
 
