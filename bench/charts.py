@@ -71,7 +71,7 @@ def _panel(ax, recs: list[dict], x: Axis, y: Axis = FULL_BAND) -> tuple:
         if sel:
             ax.scatter(xs[sel], ys[sel], marker=spec.style.marker, c=spec.style.colour, s=42, label=spec.name,
                        alpha=0.85, edgecolors="none", zorder=3)
-    labels = (ax, [], xs, ys)
+    labels: tuple = (ax, [], xs, ys)
     if recs:
         front = pareto_front(-xs if x.larger_better else xs, ys)
         ax.plot(xs[front], ys[front], "k--", lw=1, label="Pareto front", zorder=2)
@@ -97,7 +97,7 @@ def save_figure(fig, title: str, machine: str, path: Path, legend_axes, labels=(
     layout is final (adjustText); written to path and closed."""
     from adjustText import adjust_text  # imported here: only the charts need it
 
-    handles = {}
+    handles: dict = {}
     for ax in legend_axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)

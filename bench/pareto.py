@@ -12,7 +12,8 @@ def pareto_front(cost_a: np.ndarray, cost_b: np.ndarray) -> np.ndarray:
     """
     a, b = np.asarray(cost_a, float), np.asarray(cost_b, float)
     idx = [i for i in np.argsort(a, kind="stable") if np.isfinite(a[i]) and np.isfinite(b[i])]
-    front, best_b = [], np.inf
+    front: list[int] = []
+    best_b = np.inf
     for i in idx:
         if b[i] < best_b:
             if front and a[front[-1]] == a[i]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ def _num(v, scale: float = 1.0, fmt: str = ".3g") -> str:
     return format(v * scale, fmt)
 
 
-def _images(paths: list[Path], doc_path: Path) -> list[str]:
+def _images(paths: Sequence[Path], doc_path: Path) -> list[str]:
     lines = []
     for path in paths:
         lines += [f"![{path.stem}]({os.path.relpath(path, doc_path.parent)})", ""]
@@ -31,7 +32,7 @@ def _images(paths: list[Path], doc_path: Path) -> list[str]:
 
 
 def summary_markdown(records: list[dict], command: str, chart_paths: list[Path], doc_path: Path,
-                     motion: MotionResults | None = None, motion_charts: list[Path] = ()) -> str:
+                     motion: MotionResults | None = None, motion_charts: Sequence[Path] = ()) -> str:
     lines = [
         "# Estimator benchmark",
         "",
@@ -73,7 +74,7 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
     return "\n".join(lines)
 
 
-def motion_section(motion: MotionResults, charts: list[Path], doc_path: Path) -> list[str]:
+def motion_section(motion: MotionResults, charts: Sequence[Path], doc_path: Path) -> list[str]:
     """The real-motion part: definitions, the ratio matrices, the charts, one table per scene, the trade."""
     recs = motion.records
     lines = ["# Real motion", "",

@@ -83,14 +83,14 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [LogJob(p, p.with_name(p.stem + ".est.h5")) for p in logs]
         work = log_work(methods, {})
         me = psutil.Process()
-        where = {"in this process (no Dask)": (Pool(), [me], None)}
+        where: dict[str, tuple[Pool, list, float | None]] = {"in this process (no Dask)": (Pool(), [me], None)}
         for n in counts:
             t0 = time.perf_counter()
             pool = stack.enter_context(local_cluster(n, what="scripts/bench_cluster"))
             pids = pool.client.run(os.getpid).values()
             where[f"{n} worker process{'es' if n > 1 else ''}"] = (pool, [me, *map(psutil.Process, pids)],
                                                                    time.perf_counter() - t0)
-        passes = {label: [] for label in where}
+        passes: dict[str, list] = {label: [] for label in where}
         for r in range(args.repeats + 1):
             for label, (pool, procs, _) in where.items():
                 timed = _pass(pool, procs, jobs, work)

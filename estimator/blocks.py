@@ -222,6 +222,18 @@ class BlockHistory:
     """
 
     _FIELDS = ("t", "n", "gap", "gap_s", "psi", "phi", "satc", "brokenc", "lostc", "terms", "anchor")
+    t: np.ndarray
+    n: np.ndarray
+    gap: np.ndarray
+    gap_s: np.ndarray
+    psi: np.ndarray
+    phi: np.ndarray
+    satc: np.ndarray
+    brokenc: np.ndarray
+    lostc: np.ndarray
+    terms: np.ndarray
+    anchor: np.ndarray
+    """The fields above: views of the kept rows, set by `_views`."""
 
     def __init__(self, keep_s: float, nbase: int, nterm: int):
         self.keep_s = keep_s

@@ -65,6 +65,7 @@ class DemodParams(ValidityParams, RateParams):
 
 class DemodEstimator(Estimator):
     name = "demod"
+    params: DemodParams
 
     def __init__(self, rig: RigInfo, params: DemodParams):
         self.params = params

@@ -92,6 +92,7 @@ class _History:
 
 class KalmanEstimator(Estimator):
     name = "kalman"
+    params: KalmanParams
 
     def __init__(self, rig: RigInfo, params: KalmanParams):
         self.rig = rig

@@ -32,7 +32,7 @@ from .blocks import CENTRIPETAL, base_layout
 # a trig factor is (kind, n): kind 0 = cos n theta, 1 = sin n theta; (0, 0) is the constant 1
 
 
-def _mul(a, b):
+def _mul(a: tuple[int, int], b: tuple[int, int]) -> list[tuple[float, tuple[int, int]]]:
     """Product of two trig factors as [(coef, factor)]."""
     (ka, m), (kb, n) = a, b
     out = []
@@ -104,7 +104,7 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
             terms[key] = len(terms)
         return terms[key]
 
-    gram = [[[] for _ in range(p)] for _ in range(p)]
+    gram: list[list[list]] = [[[] for _ in range(p)] for _ in range(p)]
     for i, (ki, fi) in enumerate(basis):
         for j, (kj, fj) in enumerate(basis):
             if j < i:
@@ -116,7 +116,7 @@ def make_design(harmonics_2w: bool, trend: bool) -> Design:
     level = [term(0, (0, 0), 0), -1, -1, term(0, (0, 0), CENTRIPETAL), -1]
     if trend:
         level = [level[0], term(1, (0, 0), 0), term(2, (0, 0), 0), level[3], term(1, (0, 0), CENTRIPETAL)]
-    order = sorted(terms, key=terms.get)
+    order = sorted(terms, key=lambda k: terms[k])
     n_t = len(order)
     lower = -np.ones((n_t, 2), np.int64)
     for idx, (k, f, y) in enumerate(order):

@@ -269,6 +269,7 @@ class QuarterTurnParams(ValidityParams, RateParams):
 
 class QuarterTurnEstimator(Estimator):
     name = "quarter-turn"
+    params: QuarterTurnParams
 
     def __init__(self, rig: RigInfo, params: QuarterTurnParams):
         self.params = params

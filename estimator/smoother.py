@@ -57,6 +57,7 @@ class SmootherParams(StateSpaceParams):
 
 class SmootherEstimator(Estimator):
     name = "smoother"
+    params: SmootherParams
 
     def __init__(self, rig: RigInfo, params: SmootherParams):
         self.rig = rig

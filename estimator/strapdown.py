@@ -66,6 +66,7 @@ def _bins(t, y, seq, rate_hz, sat_level, gap_s, st, flag, acc, out_t, out_y, out
 
 class StrapdownEstimator(Estimator):
     name = "strapdown"
+    params: StrapdownParams
 
     def __init__(self, rig: RigInfo, params: StrapdownParams):
         self.params = params

@@ -163,7 +163,7 @@ def test_serial_bit_errors_with_rs_fec_keep_nine_rows_in_ten(serial_scene, tmp_p
     s = serial_session(serial_scene, tmp_path, ["--framing", "rs-fec", "--bit-error-rate", "1e-3", "--fault-seed", "5",
                                                 "--batch-ms", "5"],
                        ["--framing", "rs-fec", "--duration", "3", *NO_ESTIMATOR])
-    completed(s)
+    completed_with_loss(s, 3)
     inj = s.summary["injected"]
     with LogReader(s.log) as log:
         n = check_rows(log, serial_scene)  # nothing damaged was stored
@@ -211,7 +211,7 @@ def test_can_fd_bit_errors_lose_exactly_the_rows_of_the_frames_hit(serial_scene,
     rows are lost; every other row is stored as sent."""
     s = can_session(serial_scene, tmp_path, FaultConfig(bit_error_rate=ber, seed=1), ["--duration", "3", *NO_ESTIMATOR],
                     f"fault-fd-ber-{ber:g}", fd=True)
-    completed(s)
+    completed_with_loss(s, 3)
     inj = s.summary["injected"]
     with LogReader(s.log) as log:
         n = check_rows(log, serial_scene, can=True)
@@ -230,7 +230,7 @@ def test_can_fd_bit_errors_lose_exactly_the_rows_of_the_frames_hit(serial_scene,
 def test_can_fd_drops_are_gaps_and_duplicates_are_removed(serial_scene, tmp_path):
     s = can_session(serial_scene, tmp_path, FaultConfig(drop_rate=0.005, duplicate_rate=0.005, seed=3),
                     ["--duration", "3", *NO_ESTIMATOR], "fault-fd-dropdup", fd=True)
-    completed(s)
+    completed_with_loss(s, 3)
     inj = s.summary["injected"]
     stream = inj["by_class"]["stream"]
     assert stream["frames_dropped"] > 3 and stream["frames_duplicated"] > 3

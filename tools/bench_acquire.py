@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,7 @@ class Mock:
         return json.loads(self.log.read_text())
 
 
-def bench_session(folder: Path, duration_s: float, methods: list[str], params: list[str] = ()) -> dict:
+def bench_session(folder: Path, duration_s: float, methods: list[str], params: Sequence[str] = ()) -> dict:
     """One `rig acquire` session with these live methods (none: not even the default one) and
     estimator parameters (NAME=VALUE)."""
     mock = Mock(folder, "mock-session")

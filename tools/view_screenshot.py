@@ -45,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         chromium = install_chromium()
     except (ChromiumUnavailable, RuntimeError) as exc:
         sys.exit(f"scripts/view_screenshot: {exc}")
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
         scene = tmp / "scene.toml"
         scene.write_bytes(tomli_w.dumps(SCENE).encode())
         mock = subprocess.Popen([sys.executable, "-m", "daq.cli", "mock", "--scene", str(scene), "--pty", "--realtime"],

@@ -261,7 +261,7 @@ class CanDecoder:
     def errors(self) -> int:
         return self.unknown_types + self.bad_payloads
 
-    def feed(self, arbitration_id: int, data: bytes) -> list[Frame]:
+    def feed(self, arbitration_id: int, data: bytes | bytearray) -> list[Frame]:
         """Messages completed by this frame (Samples come in batches of `batch_rows`)."""
         cid = _ID_OF.get(arbitration_id)
         if cid is None:

@@ -41,7 +41,8 @@ def to_dataset(src: ExportSource, tables: list[Table] | None = None):
     """The tables (all by default) as one Dataset."""
     import xarray as xr
 
-    coords, data_vars = {}, {}
+    coords: dict = {}
+    data_vars: dict = {}
     for table in tables or src.tables:
         values = src.read(table)
         for c in table.columns:

@@ -52,6 +52,8 @@ def _is_number(v) -> bool:
 class _Table:
     """One TOML table being read: typed getters that remember which keys were used."""
 
+    used: set[str]
+
     def __init__(self, file: str, name: str, data: dict):
         self.file, self.name, self.data, self.used = file, name, data, set()
 

@@ -75,7 +75,8 @@ class Simulator:
         self._jitter_s = np.array([s.jitter_s for s in scene.sensors]).reshape(3, 1)
         self._jitter = IndexedNormals(scene.seed, STREAM_JITTER)
         if rig.quarter_turn:
-            self._clock = QuarterTurnClock(self._discs[0], float(self._offset_error[0, 0]))
+            self._clock: QuarterTurnClock | FixedRateClock = QuarterTurnClock(self._discs[0],
+                                                                              float(self._offset_error[0, 0]))
         else:
             self._clock = FixedRateClock(rig.odr_hz)
         self._seq = 0

@@ -92,7 +92,7 @@ class FdByteLink(Link):
             self._flush()
 
     def receive(self) -> list:
-        chunks = []
+        chunks: list[bytes] = []
         while True:
             try:
                 data = self._read(READ_CHUNK)

@@ -54,7 +54,7 @@ def half_differences(run: Run, rows: np.ndarray, spec: dict):
     """Per body axis, each (disc, pair) term's half-difference with its truth (the axis's true value
     averaged over the two instants used), and the two-disc average. Returns
     (terms[axis] = [(disc, value, truth)], fused (n, 3), fused truth (n, 3), time (n,))."""
-    terms = {}
+    terms: dict[str, list] = {}
     fused, fused_truth = np.empty((len(rows), 3)), np.empty((len(rows), 3))
     for axis, pairs in spec.items():
         terms[axis] = []

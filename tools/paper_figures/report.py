@@ -61,7 +61,7 @@ def write_doc(path: Path, n: dict, rate: dict, scene1: dict, rate_scene: dict, c
     eq51_verdict = "holds" if rate["m_fit"] > 0 else "does not hold"
     ddc_max = max(abs(s["ddc"]) for s in rate["steps"])
     eq49_verdict = "does not hold" if max(abs(h) for h in half_e) < 0.1 * ddc_max else "holds"
-    L = []
+    L: list[str] = []
     add = L.append
     add("# The paper's simulation, reproduced")
     add("")
