@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ def _num(v, scale: float = 1.0, fmt: str = ".3g") -> str:
     return format(v * scale, fmt)
 
 
-def _images(paths: list[Path], doc_path: Path) -> list[str]:
+def _images(paths: Sequence[Path], doc_path: Path) -> list[str]:
     lines = []
     for path in paths:
         lines += [f"![{path.stem}]({os.path.relpath(path, doc_path.parent)})", ""]
@@ -31,7 +32,7 @@ def _images(paths: list[Path], doc_path: Path) -> list[str]:
 
 
 def summary_markdown(records: list[dict], command: str, chart_paths: list[Path], doc_path: Path,
-                     motion: MotionResults | None = None, motion_charts: list[Path] = ()) -> str:
+                     motion: MotionResults | None = None, motion_charts: Sequence[Path] = ()) -> str:
     lines = [
         "# Estimator benchmark",
         "",
@@ -39,7 +40,8 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
         "",
         "- throughput: samples (rows of three discs) per CPU second, median of repeated passes over the "
         "scene in batches of 65536 rows, one thread (CPU time of this process, so other work on the machine "
-        "counts only through shared caches and memory bandwidth); the machine's yardstick, measured the same way in the "
+        "counts only through shared caches and memory bandwidth); the machine's yardstick, measured the same "
+        "way in the "
         f"same run (numpy drawing three normals a row), is {records[0]['machine']['yardstick_rows_per_s']:.3g} "
         "rows/s, and results.json gives each throughput over it (`speed_vs_yardstick`) for comparing "
         "machines;",
@@ -72,7 +74,7 @@ def summary_markdown(records: list[dict], command: str, chart_paths: list[Path],
     return "\n".join(lines)
 
 
-def motion_section(motion: MotionResults, charts: list[Path], doc_path: Path) -> list[str]:
+def motion_section(motion: MotionResults, charts: Sequence[Path], doc_path: Path) -> list[str]:
     """The real-motion part: definitions, the ratio matrices, the charts, one table per scene, the trade."""
     recs = motion.records
     lines = ["# Real motion", "",
@@ -104,7 +106,8 @@ def _fronts(recs: list[dict], error_key: str) -> list[str]:
     latency = [1e300 if not method_spec(r["method"]).causal and math.isnan(key(r, "latency_s")) else
                key(r, "latency_s") for r in recs]
     out = []
-    for what, xs in (("latency", np.array(latency)), ("throughput", -np.array([key(r, "samples_per_s") for r in recs]))):
+    for what, xs in (("latency", np.array(latency)),
+                     ("throughput", -np.array([key(r, "samples_per_s") for r in recs]))):
         front = pareto_front(xs, err)
         out.append(f"Pareto front, error against {what}: " + ", ".join(recs[i]["label"] for i in front) + ".")
     return out
