@@ -13,8 +13,15 @@ import numpy as np
 import pytest
 
 from daq.layout import LogReader
-from mock_support import (REPO, RigMockProcess, no_live_estimator, reference_rows, scene_table,
-                          wrapped_counts_error, write_scene)
+from mock_support import (
+    REPO,
+    RigMockProcess,
+    no_live_estimator,
+    reference_rows,
+    scene_table,
+    wrapped_counts_error,
+    write_scene,
+)
 
 ODR_HZ = 2000.0
 """Output data rate of the acquisition tests' scene (`scene`)."""
