@@ -54,8 +54,10 @@ def test_reconnects_after_a_lost_link_and_records_the_full_duration(scene, tmp_p
     # what the link held at the disconnect (up to 64 KiB, 0.8 s of rows) is lost: the first
     # segment still reaches speed (0.78 s) but not the duration (2 s)
     with rig_mock(scene, tmp_path, "tcp", "--disconnect-at", "2.5") as mock:
+        # --max-loss: what the link held is lost, or not, as the disconnect falls; the loss policy
+        # is tested in test_acquire_recovery.py
         rc = main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "2", "-o", str(out), "--quiet",
-                   "--reconnect-s", "10"])
+                   "--reconnect-s", "10", "--max-loss", "0.5"])
         _, summary, _ = mock.stop()
     assert rc == 0, "".join(capsys.readouterr())
     assert summary["clients"] == 2 and host_stopped_discs(summary)

@@ -132,6 +132,19 @@ def recording_with_page(acq: AcquireProcess) -> tuple[str, psutil.Process]:
     return url, page_process(acq)
 
 
+def opened_or_say_why(acq: AcquireProcess, goto) -> None:
+    """goto(); if the page cannot be reached, the session is stopped and the failure carries what
+    it said of its page (`the live page ended during the session (...: its last error line)`)."""
+    try:
+        goto()
+    except Exception as exc:
+        alive = [c.is_running() for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
+        acq.proc.send_signal(signal.SIGINT)
+        _, err = acq.proc.communicate(timeout=60)
+        raise AssertionError(f"page not reached ({exc}); page process running: {alive}; "
+                             f"rig acquire said: {''.join(acq.lines[-3:])}{err[-2000:]}") from exc
+
+
 def page_process(acq: AcquireProcess) -> psutil.Process:
     """The session's page process: its only `rig view` child."""
     (viewer,) = [c for c in psutil.Process(acq.proc.pid).children() if "view" in c.cmdline()]
@@ -184,7 +197,7 @@ def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouc
             status = StatusLines(acq)
             with chromium_browser(tmp_path) as browser:
                 watcher, page = browser.new_page(), browser.new_page()
-                watcher.goto(url, timeout=PAGE_TIMEOUT_MS)
+                opened_or_say_why(acq, lambda: watcher.goto(url, timeout=PAGE_TIMEOUT_MS))
                 page.goto(url, timeout=PAGE_TIMEOUT_MS)
                 first = page_samples(page)
                 before = canvas_shot(page)
