@@ -102,9 +102,14 @@ def test_lost_frames_lose_exactly_their_rows(first_seq, n, p_loss, seed):
     complete = np.array(keep).reshape(n, 4).all(axis=1)
     dec, msgs = decode_all([f for f, k in zip(frames, keep) if k])
     samples, seq = rows_of(msgs)
-    np.testing.assert_array_equal(seq, first_seq + np.flatnonzero(complete))
+    expected = first_seq + np.flatnonzero(complete)
+    # the decoder knows the 32-bit numbering from the first 16-bit sequence it sees: where every
+    # frame before the 16-bit wrap was lost, its numbering starts an epoch (65536) lower
+    shift = int(expected[0] - seq[0]) if len(seq) else 0
+    assert shift in (0, 1 << 16)
+    np.testing.assert_array_equal(seq + shift, expected)
     for m in samples:  # every message is a run of consecutive complete rows
-        idx = m.first_seq - first_seq + np.arange(len(m))
+        idx = m.first_seq + shift - first_seq + np.arange(len(m))
         np.testing.assert_array_equal(m.accel_counts, sent.accel_counts[idx])
         np.testing.assert_allclose(m.disc_rate_rad_s, held_rates(sent, complete)[idx], atol=1e-5)
     lost_rows_with_some_frame = sum(1 for i in range(n) if not complete[i] and any(keep[4 * i : 4 * i + 4]))
