@@ -239,8 +239,10 @@ def test_can_rig_leaving_the_bus_is_a_lost_link_and_a_reconnection(tmp_path):
     and joins it again (docs/mock.md). The host hears no rows, gives the link up after its idle
     timeout and reconnects to the same rig."""
     scene = fault_scene(tmp_path / "can.toml", 1000.0)
-    s = can_session(scene, tmp_path, FaultConfig(disconnect_at_s=1.0), ["--duration", "2", "--reconnect-s", "10"],
-                    "fault-can-leaves")
+    # --max-loss: rows in flight when the rig leaves are lost, or not, as the moment falls (the
+    # loss policy is tested in test_acquire_recovery.py)
+    s = can_session(scene, tmp_path, FaultConfig(disconnect_at_s=1.0),
+                    ["--duration", "2", "--reconnect-s", "10", "--max-loss", "0.5"], "fault-can-leaves")
     assert s.rc == 0, s.stderr
     assert s.summary["injected"]["disconnects"] == 1 and s.summary["discs_stopped"]
     with LogReader(s.log) as log:
@@ -269,8 +271,9 @@ def test_can_rig_leaving_the_bus_is_a_lost_link_and_a_reconnection(tmp_path):
 
 
 def test_a_rig_faster_than_its_slcan_link_overruns_and_the_session_exits_3_saying_so(scene, tmp_path):
-    """4000 rows/s (real time) through the emulated slcan adapter, whose python-can client reads a
-    byte per call: the rig's transmit buffer overflows. The rows that came are the Simulator's,
+    """4000 rows/s (real time) through the emulated slcan adapter on a classic 1 Mbit/s bus, which
+    carries fewer (the adapter passes frames at the bus's bit rate): the rig's transmit buffer
+    overflows. The rows that came are the Simulator's,
     the ones the rig dropped between them are gaps, and the session is not a success."""
     out = tmp_path / "run.h5"
     with rig_mock(scene, tmp_path, "slcan", fast=False) as mock:
