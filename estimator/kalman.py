@@ -26,14 +26,12 @@ from .grid import OutputGrid
 from .params import param
 from .spec import ChartStyle, MethodSpec
 from .statespace.blockstats import Blocks, BlockStream
-from .statespace.engine import JERK_DEFAULT, FilterState, Model, noise_variance, run_forward, tune
+from .statespace.engine import JERK_DEFAULT, FilterState, Model, model_noise_variance, run_forward, tune
 from .statespace.output import consistency_ratio, hermite, inconsistent, make_estimates
 from .statespace.params import StateSpaceParams
 from .statespace.passes import fixed_lag
 from .statespace.rest import constant_fit_stats, window_test
 
-NOISE_FALLBACK_M2_S4 = 1e-4
-NOISE_FLOOR_M2_S4 = 1e-8
 BASELINE_S = 2.0
 """The consistency test compares with the fit's typical level over about this long before."""
 MAX_STEP_BLOCKS = 256
@@ -164,8 +162,7 @@ class KalmanEstimator(Estimator):
         if p.noise_var_m2_s4 is not None:
             var = np.full(3, p.noise_var_m2_s4)
         else:  # the blocks of the first noise_warmup_s exactly, however the stream was chunked
-            var = noise_variance(warm.sub(slice(0, int(np.searchsorted(warm.t_s, t0 + p.noise_warmup_s)))))
-            var = np.maximum(np.where(np.isfinite(var), var, NOISE_FALLBACK_M2_S4), NOISE_FLOOR_M2_S4)
+            var = model_noise_variance(warm.sub(slice(0, int(np.searchsorted(warm.t_s, t0 + p.noise_warmup_s)))))
         self._model = Model.build(self.rig, p, var, p.jerk_density or JERK_DEFAULT, p.angular_jerk_density)
         self._state = FilterState.start(self._model)
         if p.jerk_density is None:

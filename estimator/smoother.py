@@ -28,7 +28,7 @@ from .statespace.engine import (
     FilterState,
     Model,
     busiest_span,
-    noise_variance,
+    model_noise_variance,
     run_backward,
     run_forward,
     tune,
@@ -37,10 +37,6 @@ from .statespace.output import consistency_ratio, inconsistent, interpolate, loc
 from .statespace.params import StateSpaceParams
 from .statespace.rest import rest_blocks
 
-NOISE_FALLBACK_M2_S4 = 1e-4
-NOISE_FLOOR_M2_S4 = 1e-8
-"""No accelerometer is quieter than 1e-4 m/s^2 per sample; a noise-free simulation would make
-the filter numerically singular."""
 BASELINE_S = 1.0
 """The consistency test compares with the median fit over +-this many seconds."""
 """Noise variance of a disc with too few samples to estimate it."""
@@ -84,8 +80,7 @@ class SmootherEstimator(Estimator):
         if p.noise_var_m2_s4 is not None:
             var = np.full(3, p.noise_var_m2_s4)
         else:
-            var = noise_variance(blocks)
-            var = np.maximum(np.where(np.isfinite(var), var, NOISE_FALLBACK_M2_S4), NOISE_FLOOR_M2_S4)
+            var = model_noise_variance(blocks)
         rest = (rest_blocks(blocks, var, p.rest_window_s, p.rest_vibration_m_s2) if p.rest
                 else np.zeros(len(blocks), bool))
         span = busiest_span(blocks.t_s, rest, p.tune_span_s)

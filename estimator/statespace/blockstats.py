@@ -215,3 +215,10 @@ class BlockStream:
                self._st, out.t_s, out.gap_before, out.rows, out.gram, out.proj, out.syy, out.count,
                out.rate_rad_s, out.rate_dot_rad_s2, out.saturated)
         return out
+
+
+def holding_rate(rate_rad_s: np.ndarray, rate_dot_rad_s2: np.ndarray, tolerance: float) -> np.ndarray:
+    """Where each disc holds its rate: it changes by at most `tolerance` (a fraction) over a turn.
+    Elsewhere (spin-up, reversal) the block's linear disc-rate model fits worst."""
+    w = np.abs(rate_rad_s)
+    return ~(np.abs(rate_dot_rad_s2) * 2.0 * np.pi > tolerance * w * w)

@@ -11,7 +11,7 @@ import numpy as np
 from rigcore.constants import STANDARD_GRAVITY_M_S2
 from rigcore.riginfo import RigInfo
 
-from .blockstats import Blocks
+from .blockstats import Blocks, holding_rate
 from .layout import NB, NX, OM
 from .params import StateSpaceParams
 from .passes import QUADRATIC_RATE_VAR, backward_all, forward
@@ -142,6 +142,20 @@ def run_backward(model: Model, t_s: np.ndarray, x_f: np.ndarray, p_f: np.ndarray
     return x_s, p_s
 
 
+NOISE_FALLBACK_M2_S4 = 1e-4
+"""Noise variance per sample of a disc with too few samples to estimate it."""
+NOISE_FLOOR_M2_S4 = 1e-8
+"""No accelerometer is quieter than 1e-4 m/s^2 per sample; a noise-free simulation would make
+the filter numerically singular."""
+
+
+def model_noise_variance(blocks: Blocks) -> np.ndarray:
+    """(3,) the noise variance per sample the model uses: `noise_variance`, NOISE_FALLBACK_M2_S4
+    for a disc it cannot estimate, at least NOISE_FLOOR_M2_S4."""
+    var = noise_variance(blocks)
+    return np.maximum(np.where(np.isfinite(var), var, NOISE_FALLBACK_M2_S4), NOISE_FLOOR_M2_S4)
+
+
 def noise_variance(blocks: Blocks) -> np.ndarray:
     """(3,) each disc's white-noise variance per sample: the median over blocks of the residual
     variance of an unconstrained fit of the block basis, with its effective degrees of freedom
@@ -202,8 +216,7 @@ def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, res
     if len(blocks) < 10:
         return JERK_DEFAULT
 
-    w = np.abs(blocks.rate_rad_s)
-    steady = ~(np.abs(blocks.rate_dot_rad_s2) * 2.0 * np.pi > p.rate_tolerance * w * w).any(axis=1)
+    steady = holding_rate(blocks.rate_rad_s, blocks.rate_dot_rad_s2, p.rate_tolerance).all(axis=1)
 
     def cost(z):
         model = Model.build(rig, p, var, math.exp(z), angular_jerk_factor * p.angular_jerk_density)

@@ -7,6 +7,7 @@ import numpy as np
 
 from ..estimates import Estimates
 from ..flags import Invalid, bit
+from .blockstats import holding_rate
 from .layout import BD, FD, NX, OM, B, F
 from .params import StateSpaceParams
 
@@ -123,7 +124,7 @@ def make_estimates(t: np.ndarray, xt: np.ndarray, std: np.ndarray, k: np.ndarray
     stopped = (w < params.min_rate_rad_s).any(axis=1)
     reason[stopped] |= bit(Invalid.DISC_STOPPED)
     # changing by more than rate_tolerance over a turn (spin-up, reversal)
-    changing = np.abs(rate_dot_rad_s2[k]) * 2.0 * np.pi > params.rate_tolerance * w * w
+    changing = ~holding_rate(rate_rad_s[k], rate_dot_rad_s2[k], params.rate_tolerance)
     reason[changing.any(axis=1) & ~stopped] |= bit(Invalid.NOT_AT_SPEED)
     accel = xt[:, F:F + 3].copy()
     accel[axis_unknown] = np.nan
