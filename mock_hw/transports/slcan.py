@@ -110,9 +110,9 @@ class SlcanLink(Link):
             lines, size = [], self._raw.queued_bytes()
             while self._frames and size < RAW_QUEUE_BYTES and self._bus_free_s <= now:
                 msg = self._frames.popleft()
-                bits_s = frame_time_s(bytes(msg.data), msg.is_fd, self.data_bitrate, stuffed=False,
+                frame_s = frame_time_s(bytes(msg.data), msg.is_fd, self.data_bitrate, stuffed=False,
                                       nominal_bitrate=self.bitrate or CAN_BITRATE)
-                self._bus_free_s = max(self._bus_free_s, now - BUS_SLACK_S) + bits_s
+                self._bus_free_s = max(self._bus_free_s, now - BUS_SLACK_S) + frame_s
                 line = frame_to_ascii(msg)
                 lines.append(line)
                 size += len(line)
