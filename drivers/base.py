@@ -17,10 +17,12 @@ from dataclasses import dataclass, field
 from drivers.stream import SampleAssembler, coalesce
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
+from rigcore.events import EventKind, RigEvent
 from rigcore.riginfo import RigInfo
 from wire import (
     PROTOCOL_VERSION,
     Ack,
+    Fault,
     Frame,
     Heartbeat,
     Hello,
@@ -41,16 +43,6 @@ HEARTBEAT_PERIOD_S = 0.1
 RETRIES = 3
 """Resends of an unanswered command: on a link losing a fifth of the long INFO replies (1e-3
 bit errors per byte) one start in 600 still fails, against one in 25 with a single resend."""
-
-
-@dataclass(frozen=True)
-class RigEvent:
-    """Something a session should log: `kind` is one of gap, duplicate, reboot, decoder_error,
-    fault, retry, link_lost, close_failed."""
-
-    host_time_s: float
-    kind: str
-    detail: str
 
 
 @dataclass
@@ -121,6 +113,8 @@ class Rig(ABC):
         self._heard = False
         """Any frame came from the rig on this link."""
         self.events: list[RigEvent] = []
+        """Every event so far, in order. Those of the stream (gap, duplicate, reboot) join it when
+        `batches()` reaches them: just before the batch that follows them."""
         self._events_taken = 0
         self._stats = RigStats()
         self._seq = 0
@@ -191,7 +185,7 @@ class Rig(ABC):
                 try:
                     self._command(msg, Ack)
                 except (LinkError, RigRefused) as exc:
-                    self._event("close_failed", f"{type(msg).__name__}: {exc}")
+                    self._event(EventKind.CLOSE_FAILED, f"{type(msg).__name__}: {exc}")
         finally:
             self._streaming = False
             self._batches.put(_END)
@@ -239,9 +233,11 @@ class Rig(ABC):
             self.identify()
         while True:  # what an earlier stream left unread belongs to that stream
             try:
-                self._batches.get_nowait()
+                item = self._batches.get_nowait()
             except queue.Empty:
                 break
+            if isinstance(item, RigEvent):
+                self._log(item)
         self._assembler.new_segment()
         self._streaming = True
         try:
@@ -279,7 +275,8 @@ class Rig(ABC):
     def batches(self, idle_timeout_s: float = 2.0) -> Iterator[SampleBatch]:
         """Sample batches as they arrive, device time unwrapped, repeated rows dropped. Ends when
         the stream stops (stop_stream, close, or a rig fault: see `events`); LinkError when the
-        link is lost or no rows come for `idle_timeout_s` while streaming."""
+        link is lost or no rows come for `idle_timeout_s` while streaming. A gap or reboot is in
+        `events` (and `take_events()`) by the time the batch after it is yielded."""
         while True:
             try:
                 item = self._batches.get(timeout=idle_timeout_s)
@@ -291,6 +288,9 @@ class Rig(ABC):
                 if self._link_error is not None:
                     raise self._link_error
                 return
+            if isinstance(item, RigEvent):
+                self._log(item)
+                continue
             yield item
 
     @property
@@ -309,9 +309,12 @@ class Rig(ABC):
 
     # --- internals ----------------------------------------------------------------------------
 
-    def _event(self, kind: str, detail: str) -> None:
+    def _event(self, kind: EventKind, detail: str, faults: frozenset[str] = frozenset()) -> None:
+        self._log(RigEvent(time.time(), kind, detail, faults=faults))
+
+    def _log(self, event: RigEvent) -> None:
         with self._events_lock:
-            self.events.append(RigEvent(time.time(), kind, detail))
+            self.events.append(event)
 
     def _transmit(self, msg: Message) -> int:
         """Send with the next sequence number; returns it."""
@@ -347,7 +350,7 @@ class Rig(ABC):
                                     "(not sent again: the stop is urgent)")
                 if attempt:
                     self._stats.retries += 1
-                    self._event("retry", f"{msg.TYPE.name} seq {seq}: no reply within {self.reply_timeout_s} s")
+                    self._event(EventKind.RETRY, f"{msg.TYPE.name} seq {seq}: no reply within {self.reply_timeout_s} s")
                 with self._send_lock:
                     self._send(msg, seq)
                 reply = self._await_reply(seq)
@@ -408,8 +411,7 @@ class Rig(ABC):
             except LinkError as exc:
                 if not self._closing.is_set():
                     self._dispatch_all(held)
-                    self._link_error = exc
-                    self._event("link_lost", str(exc))
+                    self._link_error = exc  # reported once: the LinkError every caller gets from now on
                     self._replies.put(_END)
                     self._batches.put(_END)
                 return
@@ -454,17 +456,18 @@ class Rig(ABC):
     def _on_samples(self, msg: Samples) -> None:
         if self._assembler is None or not self._streaming:
             return
-        batch, anomalies = self._assembler.push(msg, time.time())
+        host_time_s = time.time()
+        batch, anomalies = self._assembler.push(msg, host_time_s)
         s = self._stats
         for a in anomalies:
-            if a.kind == "gap":
+            if a.kind == EventKind.GAP:
                 s.gaps += 1
                 s.lost_rows += a.rows
-            elif a.kind == "duplicate":
+            elif a.kind == EventKind.DUPLICATE:
                 s.duplicate_rows += a.rows
-            elif a.kind == "reboot":
+            elif a.kind == EventKind.REBOOT:
                 s.reboots += 1
-            self._event(a.kind, a.detail)
+            self._batches.put(RigEvent(host_time_s, a.kind, a.detail, jump=a.jump))  # in its place in the stream
         if batch is not None:
             s.rows += len(batch)
             s.batches += 1
@@ -472,15 +475,19 @@ class Rig(ABC):
         self._rows_arrived.set()
 
     def _on_status(self, msg: Status) -> None:
-        """Faults new since the last STATUS are events: `fault`, or `latched_fault` when the rig
-        reports them before answering this host's first HELLO (left from before this link)."""
+        """Faults new since the last STATUS are events: `watchdog` when the WATCHDOG flag is among
+        them, else `fault`; `latched_fault` when the rig reports them before answering this host's
+        first HELLO (left from before this link)."""
         self.last_status = msg
         self._stats.status_received += 1
         new_faults = msg.fault_flags & ~self._fault_flags_seen
         self._fault_flags_seen = msg.fault_flags
         if new_faults:
-            text = f"{fault_names(new_faults)}: {msg.reason}" if msg.reason else fault_names(new_faults)
-            self._event("fault" if self._hello_answered else "latched_fault", text)
+            names = fault_names(new_faults)
+            kind = (EventKind.LATCHED_FAULT if not self._hello_answered
+                    else EventKind.WATCHDOG if new_faults & Fault.WATCHDOG else EventKind.FAULT)
+            self._event(kind, f"{names}: {msg.reason}" if msg.reason else names,
+                        frozenset(f.name for f in Fault if new_faults & f))
         if msg.state == State.FAULT and self._streaming:
             self._end_stream()
 
@@ -490,4 +497,4 @@ class Rig(ABC):
                  if k not in GOOD_COUNTERS and v > self._last_link_counters.get(k, 0)}
         self._last_link_counters = counters
         if grown:
-            self._event("decoder_error", ", ".join(f"{k} +{v}" for k, v in sorted(grown.items())))
+            self._event(EventKind.DECODER_ERROR, ", ".join(f"{k} +{v}" for k, v in sorted(grown.items())))

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigcore.batch import SampleBatch
+from rigcore.events import EventKind, SeqJump
 from rigcore.riginfo import RigInfo
 from wire import ROW_DTYPE, Samples, counts_to_accel, counts_to_angle
 
@@ -47,11 +48,13 @@ def coalesce(msgs: list) -> list:
 
 @dataclass
 class Anomaly:
-    """Something in the sample stream worth an event: kind is 'gap', 'duplicate' or 'reboot'."""
+    """Something in the sample stream worth an event: a GAP, DUPLICATE or REBOOT; `rows` lost or
+    dropped; `jump` the rows either side of a gap or reboot."""
 
-    kind: str
+    kind: EventKind
     detail: str
     rows: int
+    jump: SeqJump | None = None
 
 
 class SampleAssembler:
@@ -99,19 +102,20 @@ class SampleAssembler:
                 reboot = start < 0
                 if start > 0:
                     s0 = self._expected + d
-                    anomalies.append(Anomaly("duplicate", f"{start} repeated rows dropped (seq {s0}..{s0 + start - 1})",
-                                             start))
+                    anomalies.append(Anomaly(EventKind.DUPLICATE,
+                                             f"{start} repeated rows dropped (seq {s0}..{s0 + start - 1})", start))
             elif clock_back:
                 reboot = True
-            elif d > 0 and not self._segment_start:
-                anomalies.append(Anomaly("gap", f"lost {d} rows (seq {self._expected}..{self._expected + d - 1})", d))
             if reboot:
                 start = 0
-                first_ext, t0_ext = self._reboot(msg, anomalies)
+                first_ext, t0_ext = self._reboot(msg, self._expected - 1, anomalies)
             else:
                 first_ext = self._expected + d
                 if start < n:
                     t0_ext = self._last_t_ext_us + self._clock_step(int(t[start]), host_time_s)
+                if d > 0 and not self._segment_start:
+                    anomalies.append(Anomaly(EventKind.GAP, f"lost {d} rows (seq {self._expected}..{first_ext - 1})",
+                                             d, self._jump(self._expected - 1, first_ext, t0_ext)))
         self._segment_start = False
         if start >= n:
             return None, anomalies
@@ -160,13 +164,17 @@ class SampleAssembler:
             return k
         return -1
 
-    def _reboot(self, msg: Samples, anomalies: list[Anomaly]) -> tuple[int, int]:
-        anomalies.append(
-            Anomaly("reboot", f"rig counters restarted: seq {self._expected} -> {msg.first_seq}, "
-                              f"clock {self._last_t_us} -> {int(msg.t_us[0])} us", 0)
-        )
+    def _reboot(self, msg: Samples, last_seq: int, anomalies: list[Anomaly]) -> tuple[int, int]:
+        first_seq, t0_us = msg.first_seq, int(msg.t_us[0])
+        anomalies.append(Anomaly(EventKind.REBOOT, f"rig counters restarted: seq {last_seq + 1} -> {first_seq}, "
+                                                   f"clock {self._last_t_us} -> {t0_us} us",
+                                 0, self._jump(last_seq, first_seq, t0_us)))
         self._hist_seq[:] = -1
-        return msg.first_seq, int(msg.t_us[0])
+        return first_seq, t0_us
+
+    def _jump(self, last_seq: int, first_seq: int, first_t_us: int) -> SeqJump:
+        """From the last row delivered to the first of the batch being made."""
+        return SeqJump(last_seq, self._last_t_ext_us / 1e6, first_seq, first_t_us / 1e6)
 
     def _remember(self, seq: np.ndarray, rows: np.ndarray) -> None:
         keep = min(len(seq), len(self._hist_seq))

@@ -11,9 +11,9 @@ from daq.layout import LogReader
 from daq.session import Session, StopRequest, runner
 from daq.session.display import StatusDisplay
 from daq.session.options import SessionSettings
-from drivers.base import RigEvent
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused
+from rigcore.events import EventKind, RigEvent, SeqJump
 from rigcore.riginfo import RigInfo
 from wire import Fault, State, Status
 
@@ -26,8 +26,9 @@ class FakeRig:
     """Rows at ODR_HZ of device time, `BATCH` per batch, discs at whatever was commanded.
     `plan` says what goes wrong: 'refuse_once' (the first SET_SPEED finds the watchdog tripped),
     ('watchdog', rows) / ('lost', rows) (after that many rows), ('slow', rate) (discs stuck),
-    ('overrun', rows) (that many rows skipped after each batch, TX_OVERRUN reported, and the
-    decoder's counters show 3 CRC errors)."""
+    ('overrun', rows) (that many rows skipped after each batch, TX_OVERRUN reported once, and
+    the decoder's counters show 3 CRC errors). Its events are typed as a driver's: a watchdog
+    stop, and a gap just before the batch after it."""
 
     def __init__(self, plan=None, first_seq: int = 0) -> None:
         self.plan = plan
@@ -48,7 +49,7 @@ class FakeRig:
 
     def set_speeds(self, rates) -> None:
         if self.plan == "refuse_once" and self.identified == 1:
-            self.last_status = Status(State.FAULT, int(Fault.WATCHDOG), (0.0, 0.0, 0.0), "watchdog")
+            self._watchdog()
             raise RigRefused("rig refused SET_SPEED: in FAULT (watchdog): send HELLO first")
         self.commands.append(tuple(rates))
         self._rates = np.array(rates, dtype=float)
@@ -66,7 +67,7 @@ class FakeRig:
             if kind in ("watchdog", "lost") and sent >= limit:
                 if kind == "lost":
                     raise LinkError("fake: link lost")
-                self.last_status = Status(State.FAULT, int(Fault.WATCHDOG), (0.0, 0.0, 0.0), "watchdog")
+                self._watchdog()
                 return
             seq = np.arange(self._seq, self._seq + BATCH)
             rate = np.full((BATCH, 3), limit) if kind == "slow" else np.tile(self._rates, (BATCH, 1))
@@ -75,12 +76,20 @@ class FakeRig:
             self._seq += BATCH
             sent += BATCH
             if kind == "overrun":
+                if sent == BATCH:
+                    self._events.append(RigEvent(0.0, EventKind.FAULT, "TX_OVERRUN", faults=frozenset({"TX_OVERRUN"})))
+                last = self._seq - 1
                 self._seq += limit
-                self._events.append(RigEvent(0.0, "fault", "TX_OVERRUN"))
+                self._events.append(RigEvent(0.0, EventKind.GAP, f"lost {limit} rows",
+                                             SeqJump(last, last / ODR_HZ, self._seq, self._seq / ODR_HZ)))
         yield from ()
 
+    def _watchdog(self) -> None:
+        self.last_status = Status(State.FAULT, int(Fault.WATCHDOG), (0.0, 0.0, 0.0), "watchdog")
+        self._events.append(RigEvent(0.0, EventKind.WATCHDOG, "WATCHDOG: watchdog", faults=frozenset({"WATCHDOG"})))
+
     def take_events(self) -> list:
-        new, self._events = self._events[:1], []
+        new, self._events = self._events, []
         return new
 
     @property

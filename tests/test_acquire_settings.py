@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ import tomli_w
 from daq.session.book import StreamBook, at_speed_index
 from daq.session.options import OPTIONS, SessionError, add_session_arguments, load_settings
 from rigcore.batch import SampleBatch
+from rigcore.events import EventKind, RigEvent, SeqJump
 
 
 def _parse(argv: list[str]) -> dict:
@@ -127,7 +127,14 @@ def test_at_speed_index_uses_signed_targets_and_the_1_rad_s_floor():
     assert at_speed_index(rates, (100, -100, 10), 0.001) is None
 
 
+def driver_event(kind: EventKind, last_seq: int, first_seq: int, first_t_s: float) -> RigEvent:
+    """A gap or reboot as the driver reports it (rows of `rows`: at ODR, t = seq / ODR before it)."""
+    return RigEvent(0.0, kind, "", SeqJump(last_seq, last_seq / ODR, first_seq, first_t_s))
+
+
 def test_gaps_reboots_and_recorded_time():
+    """The driver's gaps and reboots in the book's counts, segments and recorded time; across a
+    reconnection (which no driver sees) the book finds the gap itself."""
     book = StreamBook(0.02)
     ramp = np.linspace(0, 100, 50)[:, None].repeat(3, axis=1)
     f = book.observe(rows(0, 50, ramp), (100, 100, 100))
@@ -135,11 +142,11 @@ def test_gaps_reboots_and_recorded_time():
     assert book.recorded_s == 0.0 and book.spin_up_s == pytest.approx(0.49)
     assert book.observe(rows(50, 100), (100,) * 3) == []
     assert book.recorded_s == pytest.approx(1.0)
-    f = book.observe(rows(157, 43), (100,) * 3)  # seq 150..156 lost
+    f = book.observe(rows(157, 43), (100,) * 3, [driver_event(EventKind.GAP, 149, 157, 1.57)])  # seq 150..156 lost
     assert [(x.kind, x.detail["from_seq"], x.detail["missing"]) for x in f] == [("gap", 150, 7)]
-    assert f[0].t_s == 1.57 and book.gaps == 1 and book.lost_rows == 7
+    assert f[0].t_s == 1.57 and f[0].detail["after_t_s"] == 1.49 and book.gaps == 1 and book.lost_rows == 7
     assert book.recorded_s == pytest.approx(1.5)  # the lost rows' time still passed
-    f = book.observe(rows(0, 30), (100,) * 3)  # the rig rebooted: sequence and clock restart
+    f = book.observe(rows(0, 30), (100,) * 3, [driver_event(EventKind.REBOOT, 199, 0, 0.0)])  # sequence, clock restart
     assert [x.kind for x in f] == ["reboot", "at_speed"] and book.segment == 1
     assert f[0].detail == {"segment": 1, "last_seq": 199, "first_seq": 0}
     assert book.recorded_s == pytest.approx(1.5 + 0.29)
@@ -150,11 +157,3 @@ def test_gaps_reboots_and_recorded_time():
     assert f[0].detail == {"from_seq": 30, "missing": 370, "after_t_s": 0.29, "segment": 2, "across_reconnect": True}
     assert book.gaps == 2 and book.lost_rows == 7 + 370 and book.reconnect_lost_rows == 370
     assert book.rows == 50 + 100 + 43 + 30 + 20
-
-
-def test_clock_going_back_is_a_reboot_even_if_the_sequence_goes_on():
-    book = StreamBook(0.02)
-    book.observe(rows(0, 10), (100,) * 3)
-    f = book.observe(rows(10, 10, t0=0.0), (100,) * 3)
-    assert [x.kind for x in f][0] == "reboot"
-    assert math.isclose(book.last_t_s, 0.09)

@@ -139,7 +139,7 @@ def test_nak_and_status_over_can():
                 rig.start_stream()
         peer.check()
     assert rig.last_status.fault_flags == 1 and rig.last_status.disc_rate_rad_s == (0.5, 0.0, -0.5)
-    assert [e.detail for e in rig.events if e.kind == "fault"] == ["WATCHDOG"]
+    assert [(e.kind, e.detail) for e in rig.events] == [("watchdog", "WATCHDOG")]
 
 
 def test_speed_beyond_limit_refused_before_sending():

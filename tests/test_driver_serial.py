@@ -8,6 +8,7 @@ from drivers import open_rig
 from drivers.serial_rig import SerialRig
 from drivers.testing import PtyPeer, ack, info_reply, nak
 from rigcore.errors import LinkError, RigRefused
+from rigcore.events import SeqJump
 from rigcore.riginfo import RigInfo
 from wire import (
     Ack,
@@ -163,7 +164,8 @@ def test_fault_status_while_streaming_ends_the_stream_and_is_an_event():
             got = list(rig.batches(idle_timeout_s=5.0))
             assert sum(len(b) for b in got) == 5
         peer.check()
-    assert [(e.kind, e.detail) for e in rig.events] == [("fault", "WATCHDOG: watchdog: no host frame for 500 ms")]
+    assert [(e.kind, e.detail, e.faults) for e in rig.events] == [
+        ("watchdog", "WATCHDOG: watchdog: no host frame for 500 ms", {"WATCHDOG"})]
 
 
 def test_a_fault_reported_before_the_first_info_is_latched_not_new():
@@ -178,7 +180,7 @@ def test_a_fault_reported_before_the_first_info_is_latched_not_new():
             assert sum(len(b) for b in rig.batches(idle_timeout_s=5.0)) == 5
         peer.check()
     assert [(e.kind, e.detail) for e in rig.events] == [("latched_fault", "WATCHDOG: host link closed"),
-                                                         ("fault", "WATCHDOG: watchdog: no host frame for 500 ms")]
+                                                         ("watchdog", "WATCHDOG: watchdog: no host frame for 500 ms")]
 
 
 def test_gap_duplicate_and_reboot_are_counted():
@@ -205,6 +207,9 @@ def test_gap_duplicate_and_reboot_are_counted():
     assert (s.gaps, s.lost_rows, s.duplicate_rows, s.reboots) == (1, 10, 15, 1)
     kinds = [e.kind for e in rig.events]
     assert kinds.count("gap") == 1 and kinds.count("duplicate") == 2 and kinds.count("reboot") == 1
+    jumps = {e.kind: e.jump for e in rig.events if e.jump is not None}
+    assert jumps == {"gap": SeqJump(9, 9 * DT_US / 1e6, 20, 20 * DT_US / 1e6),
+                     "reboot": SeqJump(34, 34 * DT_US / 1e6, 0, 40 / 1e6)}
 
 
 def test_damaged_frames_while_streaming_are_dropped_and_reported():
@@ -238,7 +243,7 @@ def test_link_lost_while_streaming_raises_link_error_and_close_returns():
         rig.close()
         rig.close()  # idempotent
         peer.check()
-    assert [e.kind for e in rig.events] == ["link_lost"]
+    assert rig.events == [], "the lost link is reported once: as the LinkError"
 
 
 def test_nonexistent_port_is_a_one_line_link_error(tmp_path):

@@ -5,6 +5,7 @@ import numpy as np
 from hypothesis import given, strategies as st
 
 from drivers.stream import SampleAssembler
+from rigcore.events import SeqJump
 from rigcore.riginfo import RigInfo
 from wire import Samples
 
@@ -98,6 +99,7 @@ def test_sequence_forward_with_clock_back_is_a_reboot():
     asm.push(msg(10, [10_000_000, 10_000_250]))
     b, (a,) = asm.push(msg(50, [300, 550]))
     assert a.kind == "reboot" and b.seq[0] == 50 and b.t_s[0] == 300 / 1e6
+    assert a.jump == SeqJump(11, 10_000_250 / 1e6, 50, 300 / 1e6)  # from the last of seq 10, 11
 
 
 def test_same_seq_different_time_is_a_reboot_not_a_duplicate():

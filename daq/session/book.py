@@ -1,15 +1,18 @@
 """Bookkeeping of the rows a session records: segments (a reboot restarts the rig's sequence and
-clock; a reconnect starts a new stream), gaps in the sequence (within a stream, and across a
-reconnection to the same boot), when every disc is at speed, and how much device time has been
-recorded at speed. Pure: rows in, findings out."""
+clock; a reconnect starts a new stream), gaps in the sequence (within a stream, as the driver
+reports them, and across a reconnection to the same boot, which no driver sees), when every
+disc is at speed, and how much device time has been recorded at speed. Pure: rows and the
+driver's events in, findings out."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from rigcore.batch import SampleBatch
+from rigcore.events import EventKind, RigEvent, SeqJump
 
 AT_SPEED_MIN_RAD_S = 1.0
 """The at-speed tolerance is never tighter than this (a disc's rate ripples)."""
@@ -48,14 +51,14 @@ class StreamBook:
         """The part of `gaps` and `lost_rows` across reconnections."""
         self.rows = 0
         self.at_speed = False
-        self._next_seq: int | None = None
+        self._last_seq: int | None = None
         self._last_t_s: float | None = None
         self._spin_start_t_s: float | None = None
         self._recorded_before_s = 0.0
         """Recorded time of earlier segments (or of this one before it fell out of speed)."""
         self._record_start_t_s: float | None = None
         self._before_link_loss: tuple[int, float] | None = None
-        """(last seq, last device time) of the stream before a reconnect, until the next row."""
+        """(last seq, last device time) of the stream before a reconnect, until its next row."""
 
     # -- what happened -----------------------------------------------------------------------
     @property
@@ -82,8 +85,8 @@ class StreamBook:
         shows the rig's counters went back meanwhile, that is a 'reboot' finding too (with
         `during_link_loss`: the segment is new already); if they went on past the next row, the
         rows between are a 'gap' finding (`across_reconnect`)."""
-        if self._next_seq is not None:
-            self._before_link_loss = (self._next_seq - 1, self._last_t_s)
+        if self._last_seq is not None and self._last_t_s is not None:
+            self._before_link_loss = (self._last_seq, self._last_t_s)
         self._close_segment()
         self.segment += 1
 
@@ -91,13 +94,14 @@ class StreamBook:
         self._recorded_before_s = self.recorded_s
         self._record_start_t_s = None
         self._spin_start_t_s = None
-        self._next_seq = None
+        self._last_seq = None
         self._last_t_s = None
         self.at_speed = False
 
-    def observe(self, batch: SampleBatch, targets_rad_s) -> list[Finding]:
-        """What `batch` shows (in row order). A 'reboot' finding means the batch starts a new
-        segment (the caller starts one in the log before writing it)."""
+    def observe(self, batch: SampleBatch, targets_rad_s, driver_events: Sequence[RigEvent] = ()) -> list[Finding]:
+        """What `batch` shows (in row order), given the driver's events up to it (its gap or reboot
+        comes just before it). A 'reboot' finding means the batch starts a new segment (the caller
+        starts one in the log before writing it)."""
         out: list[Finding] = []
         n = len(batch)
         if not n:
@@ -106,30 +110,22 @@ class StreamBook:
         if self._before_link_loss is not None:
             last_seq, last_t = self._before_link_loss
             self._before_link_loss = None
+            jump = SeqJump(last_seq, last_t, first_seq, first_t)
             if first_seq <= last_seq or first_t < last_t:
-                out.append(Finding("reboot", first_t, {"segment": self.segment, "last_seq": last_seq,
-                                                       "first_seq": first_seq, "during_link_loss": True}))
-            elif first_seq > last_seq + 1:
-                missing = first_seq - last_seq - 1
-                self.gaps += 1
-                self.lost_rows += missing
+                out.append(self._reboot(jump, during_link_loss=True))
+            elif jump.missing > 0:
                 self.reconnect_gaps += 1
-                self.reconnect_lost_rows += missing
-                out.append(Finding("gap", first_t, {"from_seq": last_seq + 1, "missing": missing, "after_t_s": last_t,
-                                                    "segment": self.segment, "across_reconnect": True}))
-        if self._next_seq is not None:
-            if first_seq < self._next_seq or first_t < self._last_t_s:
-                previous = self._next_seq - 1
+                self.reconnect_lost_rows += jump.missing
+                out.append(self._gap(jump, across_reconnect=True))
+        for e in driver_events:
+            if e.jump is None:
+                continue
+            if e.kind == EventKind.REBOOT:
                 self._close_segment()
                 self.segment += 1
-                out.append(Finding("reboot", first_t, {"segment": self.segment, "last_seq": previous,
-                                                       "first_seq": first_seq}))
-            elif first_seq > self._next_seq:
-                missing = first_seq - self._next_seq
-                self.gaps += 1
-                self.lost_rows += missing
-                out.append(Finding("gap", first_t, {"from_seq": self._next_seq, "missing": missing,
-                                                    "after_t_s": self._last_t_s, "segment": self.segment}))
+                out.append(self._reboot(e.jump))
+            elif e.kind == EventKind.GAP:
+                out.append(self._gap(e.jump))
         if self._spin_start_t_s is None:
             self._spin_start_t_s = first_t
         if not self.at_speed:
@@ -140,7 +136,17 @@ class StreamBook:
                 out.append(Finding("at_speed", self._record_start_t_s, {
                     "disc_rate_rad_s": [float(r) for r in batch.disc_rate_rad_s[i]],
                     "spin_up_s": self._record_start_t_s - self._spin_start_t_s, "segment": self.segment}))
-        self._next_seq = int(batch.seq[-1]) + 1
+        self._last_seq = int(batch.seq[-1])
         self._last_t_s = float(batch.t_s[-1])
         self.rows += n
         return out
+
+    def _gap(self, jump: SeqJump, **flags: bool) -> Finding:
+        self.gaps += 1
+        self.lost_rows += jump.missing
+        return Finding("gap", jump.first_t_s, {"from_seq": jump.last_seq + 1, "missing": jump.missing,
+                                               "after_t_s": jump.last_t_s, "segment": self.segment, **flags})
+
+    def _reboot(self, jump: SeqJump, **flags: bool) -> Finding:
+        return Finding("reboot", jump.first_t_s, {"segment": self.segment, "last_seq": jump.last_seq,
+                                                  "first_seq": jump.first_seq, **flags})

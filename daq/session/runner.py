@@ -18,7 +18,7 @@ from daq.logfiles import check_output
 from drivers import GOOD_COUNTERS, Rig, open_rig
 from rigcore.batch import SampleBatch
 from rigcore.errors import LinkError, RigRefused, UserError
-from wire import Fault, State
+from rigcore.events import EventKind, RigEvent
 from wire.links import byte_framing
 
 from .book import StreamBook
@@ -33,9 +33,6 @@ from .signals import StopRequest
 RECONNECT_FIRST_DELAY_S = 0.1
 RECONNECT_MAX_DELAY_S = 2.0
 """Reconnection attempts back off from the first delay, doubling up to the longest."""
-
-SESSION_EVENT_KINDS = {"gap", "reboot", "link_lost"}
-"""Driver event kinds the session derives itself (from the rows, or from the exception)."""
 
 EXIT_COMPLETED, EXIT_ENDED_EARLY, EXIT_LOSS = 0, 1, 3
 """The exit statuses of a session that ran (docs/acquisition.md, "Exit statuses"); a user
@@ -97,12 +94,6 @@ def check_writable(path: Path, option: str, overwrite: bool) -> None:
         raise SessionError(f"{option} {path}: cannot write in folder {folder}")
 
 
-def watchdog_tripped(rig: Rig | None) -> bool:
-    """The rig's latest STATUS says its watchdog stopped it (no host frame for 500 ms)."""
-    st = rig.last_status if rig is not None else None
-    return st is not None and st.state == State.FAULT and bool(st.fault_flags & Fault.WATCHDOG)
-
-
 def _rates(values) -> list[float]:
     return [float(v) for v in values]
 
@@ -132,6 +123,8 @@ class Session:
         self._decoder_drops: dict[str, int] = {}
         """Frames dropped by the decoders of every link of the session, by counter."""
         self._overrun_reported = False
+        self._watchdog_stopped = False
+        """The driver reported a watchdog stop on the current link (since the last identify)."""
         stop.on_urgent(self._hurry)
 
     def _hurry(self) -> None:
@@ -251,7 +244,7 @@ class Session:
         try:
             rig.close()
         finally:
-            self._forward_driver_events(rig)
+            self._driver_events(rig)
             for k, v in rig.stats.link.items():
                 if k not in NOT_LOSSES:
                     self._decoder_drops[k] = self._decoder_drops.get(k, 0) + int(v)
@@ -263,7 +256,7 @@ class Session:
         while True:
             try:
                 status, reason = self._stream(self._rig)
-                if not (status == "rig_fault" and self.s.reconnect_s > 0 and watchdog_tripped(self._rig)):
+                if not (status == "rig_fault" and self.s.reconnect_s > 0 and self._watchdog_stopped):
                     return status, reason
                 cause, ended = reason, "rig_fault"
             except LinkError as exc:
@@ -282,6 +275,7 @@ class Session:
                     return "interrupted", f"{self.stop.signal_name} while reconnecting"
                 return ended, f"{cause}; no reconnection within {self.s.reconnect_s:g} s ({why})"
             self._rig = rig
+            self._watchdog_stopped = False
             self.book.new_stream()
             self._recorder.new_segment()
             self._recorder.event("reconnect", math.nan, after_s=time.monotonic() - lost_at,
@@ -325,8 +319,7 @@ class Session:
         ending: tuple[str, str] | None = None
         try:
             for batch in rig.batches():
-                self._take(batch)
-                self._forward_driver_events(rig)
+                self._take(batch, self._driver_events(rig))
                 if ending is None:
                     ending = self._control(rig)
                     if ending is not None:
@@ -340,7 +333,7 @@ class Session:
             if ending is None:
                 raise
             rec.event("link_lost", book.last_t_s, message=str(exc), while_stopping=True)
-        self._forward_driver_events(rig)
+        self._driver_events(rig)
         if ending is not None:
             return ending
         st = rig.last_status
@@ -358,14 +351,15 @@ class Session:
                 rig.start_stream()
                 return
             except RigRefused:
-                if attempt == 2 or not watchdog_tripped(rig):
+                self._driver_events(rig)
+                if attempt == 2 or not self._watchdog_stopped:
                     raise
-                self._forward_driver_events(rig)
                 rig.identify()  # HELLO clears the latched fault
+                self._watchdog_stopped = False
 
-    def _take(self, batch: SampleBatch) -> None:
+    def _take(self, batch: SampleBatch, driver_events: list[RigEvent]) -> None:
         rec = self._recorder
-        for f in self.book.observe(batch, self._speeds):
+        for f in self.book.observe(batch, self._speeds, driver_events):
             if f.kind == "reboot" and not f.detail.get("during_link_loss"):
                 rec.new_segment()
                 self.display.message(f"rig rebooted: segment {f.detail['segment']}")
@@ -405,16 +399,21 @@ class Session:
                 f"(at {rates} rad/s); discs stopped, {s.output} not written")
         return None
 
-    def _forward_driver_events(self, rig: Rig) -> None:
-        for e in rig.take_events():
-            if e.kind in SESSION_EVENT_KINDS:
+    def _driver_events(self, rig: Rig) -> list[RigEvent]:
+        """The driver's new events, each logged once: a gap or reboot by the book (`_take`, with
+        the batch after it), the rest here as the driver's."""
+        events = rig.take_events()
+        for e in events:
+            if e.jump is not None:
                 continue
-            kind = "watchdog" if e.kind == "fault" and "WATCHDOG" in e.detail else e.kind
-            if kind == "fault" and "TX_OVERRUN" in e.detail:
+            if e.kind == EventKind.WATCHDOG:
+                self._watchdog_stopped = True
+            if e.kind == EventKind.FAULT and "TX_OVERRUN" in e.faults:
                 self._overrun_reported = True
-            self._recorder.event(kind, math.nan, e.host_time_s, message=e.detail, source="driver")
-            if kind in ("fault", "watchdog"):
+            self._recorder.event(e.kind, math.nan, e.host_time_s, message=e.detail, source="driver")
+            if e.kind in (EventKind.FAULT, EventKind.WATCHDOG):
                 self.display.message(f"rig fault: {e.detail}")
+        return events
 
     # --- live display ---------------------------------------------------------------------
     def _tick(self, force: bool = False) -> None:
