@@ -15,11 +15,10 @@ import math
 import numba
 import numpy as np
 
-from .flags import Invalid
+from .flags import DISC_STOPPED_BIT, GAP_BIT, NOT_AT_SPEED_BIT, REVERSING_BIT, SATURATED_BIT, TOO_FEW_SAMPLES_BIT
+from .rowstep import STEP_BROKEN, STEP_LOST, TWO_PI, angle_step, saturated, step_kind
 from .trig import sincos
 
-TWO_PI = 2.0 * math.pi
-PI = math.pi
 CENTRIPETAL = 3
 """The `y` code of the block sum of r w^2 (the centripetal term removed from each reading)."""
 
@@ -60,11 +59,7 @@ def _disc_pass(d, t, angle, accel, rate, radius, abs0, block, sat_level, h2, sta
     for i in range(t.shape[0]):
         th = angle[i, d]
         if started or i > 0:
-            dth = th - theta_prev
-            if dth > PI:
-                dth -= TWO_PI
-            elif dth < -PI:
-                dth += TWO_PI
+            dth = angle_step(th, theta_prev)
             phi += dth
             psi += abs(dth)
         else:
@@ -74,7 +69,7 @@ def _disc_pass(d, t, angle, accel, rate, radius, abs0, block, sat_level, h2, sta
         if np.isfinite(rate[i, d]):  # a link that has no rate yet: the last one known (0 before any)
             w_last = rate[i, d]
         raw = accel[i, d]
-        if abs(raw) >= sat_level:
+        if saturated(raw, sat_level):
             sat += 1
         cen = radius * w_last * w_last
         y = raw + cen
@@ -166,9 +161,10 @@ def accumulate(t, seq, angle, accel, rate, radius, abs0, block, sat_level, max_g
         if started_i:
             dt = ti - t_prev
             ds = seq[i] - seq_prev
-            if ds <= 0 or not (dt > 0.0):
+            kind = step_kind(ds, dt, max_gap_s)
+            if kind == STEP_BROKEN:
                 broken = 1
-            elif ds != 1 or dt > max_gap_s:
+            elif kind == STEP_LOST:
                 lost = ds - 1
                 if odr_hz > 0.0:
                     lost = max(lost, int(dt * odr_hz + 0.5) - 1)
@@ -315,14 +311,6 @@ class BlockHistory:
         self._lo, self._hi = 0, size
 
 
-_TOO_FEW = np.uint32(Invalid.TOO_FEW_SAMPLES)
-_STOPPED = np.uint32(Invalid.DISC_STOPPED)
-_REVERSING = np.uint32(Invalid.REVERSING)
-_NOT_AT_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
-_GAP = np.uint32(Invalid.GAP)
-_SATURATED = np.uint32(Invalid.SATURATED)
-
-
 @numba.njit(cache=True)
 def _count(a, d, hi, x, strict):
     """Number of leading entries of a[0..hi-1, d] (non-decreasing) that are <= x (< x if strict)."""
@@ -364,35 +352,35 @@ def _windows(t, n, psi, phi, satc, brokenc, lostc, gap, gap_s, be, young_stream,
                 c += 1
             if not found:
                 slow = psi[e, d] - psi[0, d] < min_rate * (te - t[0, 1])
-                f = _TOO_FEW if young and not slow else _STOPPED
+                f = TOO_FEW_SAMPLES_BIT if young and not slow else DISC_STOPPED_BIT
                 c = 0
             elif e - c < 2:
-                f = _TOO_FEW
+                f = TOO_FEW_SAMPLES_BIT
             w = np.nan
             if f == 0:
                 net = phi[e, d] - phi[c, d]
                 w = net / (te - t[c, 2])
                 if psi[e, d] - psi[c, d] - abs(net) > slack:
-                    f |= _REVERSING
+                    f |= REVERSING_BIT
                 if not (abs(w) >= min_rate):
-                    f |= _STOPPED
+                    f |= DISC_STOPPED_BIT
                 mid = _count(psi, d, nb, 0.5 * (psi[c, d] + psi[e, d]), True)
                 mid = min(max(mid, c + 1), max(e - 1, c + 1))
                 w1 = (phi[mid, d] - phi[c, d]) / (t[mid, 2] - t[c, 2])
                 w2 = (phi[e, d] - phi[mid, d]) / (te - t[mid, 2]) if e > mid else w1
                 if abs(w1 - w2) > tol * abs(w):
-                    f |= _NOT_AT_SPEED
+                    f |= NOT_AT_SPEED_BIT
                 bs = min(c + 1, e)
                 # steps between the window's rows: those into blocks bs+1..e and inside blocks bs..e
                 if brokenc[e] - brokenc[c] - gap[bs, 1] > 0:
-                    f |= _GAP
+                    f |= GAP_BIT
                 lost = lostc[e] - lostc[c] - gap[bs, 3]
                 if lost > 0:
                     rows = ncum[e] - ncum[c]
                     if lost > max_lost_fraction * (rows + lost) or _longest_gap_s(gap_s, bs, e) * abs(w) > max_gap_rad:
-                        f |= _GAP
+                        f |= GAP_BIT
                 if satc[e, d] - satc[c, d] > 0:
-                    f |= _SATURATED
+                    f |= SATURATED_BIT
             bs_out[m, d] = min(c + 1, e)
             flags_out[m, d] = f
             rate_out[m, d] = w if f == 0 else np.nan

@@ -51,3 +51,17 @@ def describe(reason: int) -> str:
 def bit(flag: Invalid):
     """The flag as a numpy uint32 (for in-place OR into uint32 arrays)."""
     return np.uint32(flag)
+
+
+GAP_BIT = bit(Invalid.GAP)
+SATURATED_BIT = bit(Invalid.SATURATED)
+TOO_FEW_SAMPLES_BIT = bit(Invalid.TOO_FEW_SAMPLES)
+NOT_AT_SPEED_BIT = bit(Invalid.NOT_AT_SPEED)
+DISC_STOPPED_BIT = bit(Invalid.DISC_STOPPED)
+REVERSING_BIT = bit(Invalid.REVERSING)
+UNCALIBRATED_BIT = bit(Invalid.UNCALIBRATED)
+CALIBRATING_BIT = bit(Invalid.CALIBRATING)
+BAD_ORDER_BIT = bit(Invalid.BAD_ORDER)
+NO_TURN_BIT = bit(Invalid.NO_TURN)
+"""The flags as uint32 constants, declared once for every numba kernel (numba takes module
+constants, not enum members)."""

@@ -25,20 +25,14 @@ from .base import Estimator
 from .common import RateParams, ValidityParams
 from .estimates import Estimates
 from .features import FeatureStream
-from .flags import Invalid
+from .flags import BAD_ORDER_BIT, DISC_STOPPED_BIT, GAP_BIT, NO_TURN_BIT, NOT_AT_SPEED_BIT, REVERSING_BIT, SATURATED_BIT
 from .fusion import fuse
 from .params import param
 from .rate import RateFromDC
+from .rowstep import saturated
 from .spec import ChartStyle, MethodSpec, Timing
 
 HALF_PI = 0.5 * math.pi
-_GAP = np.uint32(Invalid.GAP)
-_SAT = np.uint32(Invalid.SATURATED)
-_ORDER = np.uint32(Invalid.BAD_ORDER)
-_REV = np.uint32(Invalid.REVERSING)
-_SPEED = np.uint32(Invalid.NOT_AT_SPEED)
-_STOP = np.uint32(Invalid.DISC_STOPPED)
-_NO_TURN = np.uint32(Invalid.NO_TURN)
 
 # per-disc visit state: sector, best distance, y, t, phi, saturated
 # per-disc turn state: n visits, direction, then 4 x (sector, y, t, phi, saturated)
@@ -80,11 +74,11 @@ def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
         wa = (p2 - p0) / (t2 - t0)
         wb = (p3 - p1) / (t3 - t1)
         if sat:
-            flag |= _SAT
+            flag |= SATURATED_BIT
         if not (abs(w) >= min_rate):
-            flag |= _STOP
+            flag |= DISC_STOPPED_BIT
         elif abs(wa - wb) > tol * abs(w) or abs(wa * wa - wb * wb) > dc_tol:
-            flag |= _SPEED
+            flag |= NOT_AT_SPEED_BIT
         if flag == 0:
             # opposite-sample differences at the measured angles: y0 - y2 = c (cos th0 - cos th2)
             # + s (sin th0 - sin th2), likewise y1 - y3; at exact quarters c = (y0 - y2) / 2 and
@@ -105,7 +99,7 @@ def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
             vals[4] = 0.25 * (h1 - h2) ** 2
             vals[5] = w
     elif flag == 0:
-        flag = _ORDER
+        flag = BAD_ORDER_BIT
     _emit(res, res_flag, res_n, d, vals, flag)
     turn[d, 0] = 0.0
 
@@ -120,13 +114,13 @@ def _visit_done(visit, turn, d, min_rate, tol, dc_tol, res, res_flag, res_n):
         if step == 1 or step == 3:
             turn[d, 1] = 1.0 if step == 1 else -1.0
         else:
-            _close_turn(turn, d, _ORDER, min_rate, tol, dc_tol, res, res_flag, res_n)
+            _close_turn(turn, d, BAD_ORDER_BIT, min_rate, tol, dc_tol, res, res_flag, res_n)
             nv = 0
     elif nv > 1:
         prev = int(turn[d, 2 + 5 * (nv - 1)])
         if sector != ((prev + int(turn[d, 1])) & 3):
             back = sector == ((prev - int(turn[d, 1])) & 3)
-            _close_turn(turn, d, _REV if back else _ORDER, min_rate, tol, dc_tol, res, res_flag, res_n)
+            _close_turn(turn, d, REVERSING_BIT if back else BAD_ORDER_BIT, min_rate, tol, dc_tol, res, res_flag, res_n)
             nv = 0
     if nv == 0 and sector != 0:
         return
@@ -159,10 +153,10 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
             dist = abs(dist - 2.0 * math.pi * np.floor(dist / (2.0 * math.pi) + 0.5))
             if gap:
                 if turn[d, 0] > 0:
-                    _close_turn(turn, d, _GAP, min_rate, tol, dc_tol[d], res, res_flag, res_n)
+                    _close_turn(turn, d, GAP_BIT, min_rate, tol, dc_tol[d], res, res_flag, res_n)
                 visit[d, 0] = -1.0
             if turn[d, 0] > 0 and t[i] - turn[d, 4] > max_turn_s:
-                _close_turn(turn, d, _STOP, min_rate, tol, dc_tol[d], res, res_flag, res_n)
+                _close_turn(turn, d, DISC_STOPPED_BIT, min_rate, tol, dc_tol[d], res, res_flag, res_n)
             if turn[d, 0] == 0 and visit[d, 0] == 0 and t[i] - visit[d, 3] > max_turn_s:
                 visit[d, 1] = np.inf
             if q != int(visit[d, 0]):
@@ -175,7 +169,7 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
                 visit[d, 2] = accel[i, d]
                 visit[d, 3] = t[i]
                 visit[d, 4] = phi[d, i]
-                visit[d, 5] = 1.0 if abs(accel[i, d]) >= sat_level else 0.0
+                visit[d, 5] = 1.0 if saturated(accel[i, d], sat_level) else 0.0
 
 
 @numba.njit(cache=True)
@@ -202,7 +196,7 @@ def _stopped_rows(until, t_last, period, mt, absent, row_t, m):
             return m
         row_t[m] = tk
         for d in range(3):
-            absent[m, d] = _STOP
+            absent[m, d] = DISC_STOPPED_BIT
         mt[0] = tk
         m += 1
 
@@ -248,10 +242,10 @@ def _merge_queues(q, qf, qn, qpos, t_now, t_last, earliest, min_rate, max_turn_s
                 tsum += last_t[d]
                 k += 1
                 qpos[d] += 1
-            elif t_min - last_t[d] <= max_turn_s + tol and (last_f[d] & _STOP) == 0:
-                absent[m, d] = _NO_TURN  # turning, slower than the others: its turn is near another row
+            elif t_min - last_t[d] <= max_turn_s + tol and (last_f[d] & DISC_STOPPED_BIT) == 0:
+                absent[m, d] = NO_TURN_BIT  # turning, slower than the others: its turn is near another row
             else:
-                absent[m, d] = _STOP
+                absent[m, d] = DISC_STOPPED_BIT
         mt[0] = tsum / k
         row_t[m] = np.nan
         m += 1
@@ -274,7 +268,7 @@ class QuarterTurnEstimator(Estimator):
     def __init__(self, rig: RigInfo, params: QuarterTurnParams):
         self.params = params
         self.rig = rig
-        self._features = FeatureStream(params.saturation_level_m_s2(rig), params.gap_s(rig))
+        self._features = FeatureStream(params.gap_s(rig))
         self._visit = np.full((3, 6), -1.0)
         self._turn = np.zeros((3, 2 + 5 * 4))
         self._gap_prev = np.zeros(1, np.int64)
@@ -298,7 +292,7 @@ class QuarterTurnEstimator(Estimator):
         if math.isnan(self._mt[0]):
             self._mt[0] = float(batch.t_s[0])
         self._t_last = float(batch.t_s[-1])
-        phi, _, gapc, _ = self._features.compute(batch)
+        phi, gapc = self._features.compute(batch)
         res = np.empty((3, n + 3, _RES))
         res_flag = np.zeros((3, n + 3), np.uint32)
         res_n = np.zeros(3, np.int64)

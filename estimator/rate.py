@@ -26,10 +26,8 @@ import numba
 import numpy as np
 
 from .common import RateParams
-from .flags import Invalid
+from .flags import CALIBRATING_BIT, UNCALIBRATED_BIT
 
-_CAL = np.uint32(Invalid.CALIBRATING)
-_UNCAL = np.uint32(Invalid.UNCALIBRATED)
 # segment sums: n, sum dt, dt^2, dD, dD^2, dt dD, w, var, t_ref, D_ref (dt = t - t_ref, dD = D - D_ref)
 _SEG = 10
 
@@ -211,7 +209,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
                     cal[d, 1] += dc[i, d] + radius[d] * w[i, d] ** 2
                     cal[d, 2] += ti
                     pol[d] = 1 if w[i, d] > 0 else -1
-            reason[i] |= _CAL
+            reason[i] |= CALIBRATING_BIT
             continue
         if cal_s > 0.0 and sf[1] == 0.0:
             for d in range(3):
@@ -243,7 +241,7 @@ def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, 
         for d in range(3):
             omega[i, d] = om[d]
             if ok[i, d] and not np.isfinite(om[d]):
-                reason[i] |= _UNCAL
+                reason[i] |= UNCALIBRATED_BIT
             if np.isfinite(om[d]):
                 last_om[d] = om[d]
         if not use_rev:

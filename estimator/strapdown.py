@@ -14,12 +14,10 @@ from rigcore.riginfo import RigInfo
 
 from .base import Estimator
 from .estimates import Estimates
-from .flags import Invalid
+from .flags import GAP_BIT, SATURATED_BIT
 from .params import param
+from .rowstep import STEP_OK, saturated, step_kind
 from .spec import ChartStyle, Inputs, MethodSpec, Timing
-
-_SAT = np.uint32(Invalid.SATURATED)
-_GAP = np.uint32(Invalid.GAP)
 
 
 @dataclass(frozen=True)
@@ -48,11 +46,11 @@ def _bins(t, y, seq, rate_hz, sat_level, gap_s, st, flag, acc, out_t, out_y, out
             for c in range(5):
                 acc[c] = 0.0
             flag[0] = 0
-        if st[1] and (seq[i] - st[3] != 1 or not (t[i] - st[2] > 0.0) or t[i] - st[2] > gap_s) and k == st[0]:
-            flag[0] |= _GAP
+        if st[1] and k == st[0] and step_kind(int(seq[i] - st[3]), t[i] - st[2], gap_s) != STEP_OK:
+            flag[0] |= GAP_BIT
         for c in range(3):
-            if abs(y[i, c]) >= sat_level:
-                flag[0] |= _SAT
+            if saturated(y[i, c], sat_level):
+                flag[0] |= SATURATED_BIT
         st[0] = k
         st[1] = 1.0
         st[2] = t[i]
@@ -86,7 +84,7 @@ class StrapdownEstimator(Estimator):
         if self.params.rate_hz is None:
             sat = (np.abs(y) >= self._sat).any(axis=1)
             accel = np.where(sat[:, None], np.nan, y)
-            return self._out(t.copy(), accel, np.where(sat, _SAT, np.uint32(0)))
+            return self._out(t.copy(), accel, np.where(sat, SATURATED_BIT, np.uint32(0)))
         out_t, out_y, out_f = np.empty(n), np.empty((n, 3)), np.zeros(n, np.uint32)
         m = _bins(t, y, np.ascontiguousarray(batch.seq, np.int64), self.params.rate_hz, self._sat, self._gap,
                   self._st, self._flag, self._acc, out_t, out_y, out_f)
