@@ -1,6 +1,7 @@
 """The driver's events are the session's: a scripted rig whose stream has a gap, a reboot, a
 watchdog stop and a fault latched from before the link gives one event of each in the log, with
-the details of docs/acquisition.md ("Events"), and the session ends as a rig fault (exit 1)."""
+the details of docs/acquisition.md ("Events"), and the session ends as a rig fault (exit 1); a
+latched fault alone is logged and the session completes (exit 0)."""
 from __future__ import annotations
 
 import math
@@ -13,7 +14,7 @@ from daq.session.display import StatusDisplay
 from daq.session.options import SessionSettings
 from drivers.testing import PtyPeer, ack, info_reply
 from test_driver_serial import CLOSE, DT_US, RIG, rows
-from wire import Fault, Hello, SetSpeed, StartStream, State, Status
+from wire import Fault, Hello, SetSpeed, StartStream, State, Status, StopStream
 
 SPEEDS = (100.0, -50.0, 25.0)
 """The rates of the scripted rows (`rows`): the discs are at speed from the first row."""
@@ -65,3 +66,24 @@ def test_each_driver_event_is_logged_once_with_its_details(tmp_path):
     stop = events[-1]
     assert (stop["kind"], stop["outcome"], stop["exit_status"], stop["gaps"], stop["lost_rows"]) == \
         ("stop", "rig_fault", 1, 1, 10)
+
+
+def test_a_fault_latched_from_before_the_link_is_logged_and_the_session_completes(tmp_path):
+    script = [
+        (Hello(), [LATCHED, info_reply(RIG)]),
+        (SetSpeed(SPEEDS), [ack()]),
+        (StartStream(), [ack(), rows(0, 40, 0)]),
+        (StopStream(), [ack()]),
+        *CLOSE,
+    ]
+    out = tmp_path / "run.h5"
+    with PtyPeer(script) as peer:
+        s = SessionSettings(link=peer.path, speeds_rad_s=SPEEDS, duration_s=5e-3, output=out)
+        outcome = Session(s, display=StatusDisplay(s.duration_s, "off"), stop=StopRequest()).run()
+        peer.check()
+    assert (outcome.status, outcome.exit_code, outcome.samples, outcome.gaps) == ("completed", 0, 40, 0)
+    with LogReader(out) as log:
+        events = log.events()
+    latched = [_details(e) for e in events if e["kind"] == "latched_fault"]
+    assert latched == [{"message": "WATCHDOG: host link closed", "source": "driver"}]
+    assert not {"watchdog", "fault", "gap", "reboot"} & {e["kind"] for e in events}
