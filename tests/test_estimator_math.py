@@ -178,10 +178,10 @@ def test_method_registry_and_parameters():
 
 @pytest.mark.parametrize("name, params, words", [
     ("nope", {}, ["unknown estimator", "'nope'", "demod"]),
-    ("demod", {"window": 3}, ["unknown parameter", "'window'", "window_turns"]),
-    ("demod", {"window_turns": 0}, ["window_turns=0", ">= 1"]),
+    ("demod", {"window": 3}, ["parameter window: unknown key", "did you mean 'window_turns'"]),
+    ("demod", {"window_turns": 0}, ["parameter window_turns: must be in [1, ", "got 0"]),
     ("demod", {"window_turns": "four"}, ["window_turns", "integer"]),
-    ("kalman", {"lag_s": -1.0}, ["lag_s", ">= 0"]),
+    ("kalman", {"lag_s": -1.0}, ["lag_s: must be in [0, ", "got -1"]),
     ("smoother", {"jerk_density": 0}, ["jerk_density", "> 0"]),
     ("strapdown", {"rate_hz": "nan"}, ["rate_hz", "finite"]),
     ("quarter-turn", {"reversal": "maybe"}, ["reversal", "true or false"]),
