@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from daq.logfiles import Holder, WriterLock, check_output, partial_path, writer_of
 from rigcore.batch import SampleBatch
+from rigcore.config import Where
 from rigcore.errors import LogFormatError, LogLost, StorageFull, UserError
 from rigcore.paths import check_input_file
 from rigcore.riginfo import RigInfo
@@ -649,10 +650,8 @@ class LogReader:
         d = self.attr("rig")
         if d is None:
             return None
-        try:
-            return RigInfo.from_dict(d)
-        except (TypeError, KeyError, ValueError) as exc:
-            raise LogFormatError(f"{self.path}: attribute 'rig' is not a valid rig description ({exc})") from None
+        return RigInfo.from_dict(d, Where(str(self.path), "attribute 'rig'", LogFormatError,
+                                          label=lambda key: f"attribute 'rig': {key}"))
 
     @property
     @_reads_file

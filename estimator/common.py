@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rigcore.riginfo import RigInfo
+from rigcore.riginfo import GAP_HELP, RigInfo
 
 from .params import param
 
@@ -17,9 +17,7 @@ class ValidityParams:
         0.02, "largest relative change of a disc's rate across a window for it to count as at speed", gt=0)
     saturation_fraction: float = param(
         0.98, "a reading at or beyond this fraction of the full scale counts as saturated", gt=0, le=1)
-    max_gap_s: float | None = param(
-        None, "time step between samples counted as a gap (none: 2.5 sample periods, or 0.5 s "
-              "for quarter-turn sampling)", gt=0)
+    max_gap_s: float | None = param(None, GAP_HELP, gt=0)
 
     def saturation_level_m_s2(self, rig: RigInfo) -> float:
         return self.saturation_fraction * rig.accel_full_scale_m_s2
@@ -27,7 +25,7 @@ class ValidityParams:
     def gap_s(self, rig: RigInfo) -> float:
         if self.max_gap_s is not None:
             return self.max_gap_s
-        return 2.5 / rig.odr_hz if rig.odr_hz > 0 else 0.5
+        return rig.default_gap_s()
 
 
 @dataclass(frozen=True)

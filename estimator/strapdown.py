@@ -10,7 +10,7 @@ import numba
 import numpy as np
 
 from rigcore.batch import SampleBatch
-from rigcore.riginfo import RigInfo
+from rigcore.riginfo import GAP_HELP, RigInfo
 
 from .base import Estimator
 from .estimates import Estimates
@@ -28,8 +28,7 @@ class StrapdownParams:
         None, "average the readings over intervals of 1/rate_hz s (none: one estimate per sample)", gt=0)
     saturation_fraction: float = param(
         0.98, "a reading at or beyond this fraction of the full scale counts as saturated", gt=0, le=1)
-    max_gap_s: float | None = param(
-        None, "time step counted as a gap (none: 2.5 sample periods, or 0.5 s for quarter-turn sampling)", gt=0)
+    max_gap_s: float | None = param(None, GAP_HELP, gt=0)
 
 
 @numba.njit(cache=True)
@@ -71,8 +70,7 @@ class StrapdownEstimator(Estimator):
     def __init__(self, rig: RigInfo, params: StrapdownParams):
         self.params = params
         self._sat = params.saturation_fraction * rig.accel_full_scale_m_s2
-        self._gap = params.max_gap_s if params.max_gap_s is not None else (
-            2.5 / rig.odr_hz if rig.odr_hz > 0 else 0.5)
+        self._gap = params.max_gap_s if params.max_gap_s is not None else rig.default_gap_s()
         self._st = np.zeros(4)
         self._flag = np.zeros(1, np.uint32)
         self._acc = np.zeros(5)

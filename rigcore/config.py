@@ -102,6 +102,12 @@ class Where:
             return self.label(key)
         return f"[{self.table}] {key}" if self.table else key
 
+    def whole(self) -> str:
+        """How the table itself is named (as given, with a label of its own)."""
+        if not self.table:
+            return "content"
+        return self.table if self.label is not None else f"[{self.table}]"
+
     def fail(self, key: str, what: str) -> UserError:
         """The one-line error about `key`."""
         return self.error(f"{self.file}: {self.name(key)}: {what}" if self.file else f"{self.name(key)}: {what}")
@@ -134,12 +140,18 @@ def expected(typ) -> str:
     if origin in (tuple, list):
         item = args[0] if args else Any
         count = str(len(args)) if origin is tuple and args and args[-1] is not Ellipsis else "some"
-        noun = {float: "numbers", int: "integers", str: "strings", bool: "true/false values"}.get(item)
-        return f"a list of {count} {noun or expected(item).removeprefix('a ').removeprefix('an ') + 's'}"
+        return f"a list of {count} {_plural(item)}"
     if dataclasses.is_dataclass(typ) or typ is dict or origin is dict:
         return "a table"
     return {bool: "true or false", int: "an integer", float: "a number", str: "a string",
             Path: "a path"}.get(typ, getattr(typ, "__name__", str(typ)))
+
+
+def _plural(typ) -> str:
+    if typing.get_origin(typ) in (tuple, list):
+        return "lists" + expected(typ).removeprefix("a list")
+    return {float: "numbers", int: "integers", str: "strings", bool: "true/false values",
+            Any: "values"}.get(typ, expected(typ).split(" ", 1)[-1] + "s")
 
 
 def _scalar(typ, v: Any, text: bool) -> Any:
@@ -262,13 +274,13 @@ def unknown_key(where: Where, key: str, known) -> UserError:
 
 
 def read_config(cls: type[T], data: Any, where: Where, *, text: bool = False,
-                defaults: Mapping[str, Any] | None = None) -> T:
+                defaults: Mapping[str, Any] | None = None, require_all: bool = False) -> T:
     """An instance of the dataclass `cls` from `data`: every key known, every value typed and in its
     bounds. `text`: strings are parsed too (command-line values). `defaults` replace the class's
-    defaults for this read (e.g. a disc inherits the rig's radius)."""
+    defaults for this read (e.g. a disc inherits the rig's radius); `require_all`: every field must
+    be given (a complete description written by a program)."""
     if not isinstance(data, Mapping):
-        raise where.error(f"{where.file}: {f'[{where.table}]' if where.table else 'content'}: "
-                          f"expected a table, got {show(data)}")
+        raise where.error(f"{where.file}: {where.whole()}: expected a table, got {show(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     for key in data:
         if key not in fields:
@@ -281,7 +293,7 @@ def read_config(cls: type[T], data: Any, where: Where, *, text: bool = False,
             values[name] = field_value(f, hints[name], data[name], where, text)
         elif name in defaults:
             values[name] = defaults[name]
-        elif f.default is MISSING and f.default_factory is MISSING:
+        elif require_all or (f.default is MISSING and f.default_factory is MISSING):
             raise where.fail(name, "missing (required)")
     return cls(**values)
 

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rigcore.riginfo import RigInfo
+from rigcore.riginfo import GAP_HELP, RigInfo
 
 from ..params import param
 
@@ -50,8 +50,7 @@ class StateSpaceParams:
               "(its readings still count)", gt=0)
     saturation_fraction: float = param(
         0.98, "a reading at or beyond this fraction of the full scale is left out (SATURATED)", gt=0, le=1)
-    max_gap_s: float | None = param(
-        None, "time step between samples counted as a gap (none: 2.5 sample periods)", gt=0)
+    max_gap_s: float | None = param(None, GAP_HELP, gt=0)
 
     def saturation_level_m_s2(self, rig: RigInfo) -> float:
         return self.saturation_fraction * rig.accel_full_scale_m_s2
@@ -64,4 +63,4 @@ class StateSpaceParams:
     def gap_s(self, rig: RigInfo) -> float:
         if self.max_gap_s is not None:
             return self.max_gap_s
-        return 2.5 / rig.odr_hz if rig.odr_hz > 0 else 0.5
+        return rig.default_gap_s()
