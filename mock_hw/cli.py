@@ -7,13 +7,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from rigcore.config import field_argument, positive
 from rigcore.errors import UserError
 from wire.links import BYTE_FRAMINGS, BYTES, DEFAULT_LINK, LINK_KINDS, LinkKind, byte_framing, link_kind
 
@@ -36,25 +36,9 @@ PTY_OPTIONS = [k.option for k in SERVED if k.pty]
 """The options whose pty `--link` may name."""
 
 
-def _probability(text: str) -> float:
-    v = float(text)
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
-    return v
-
-
-def _time_s(text: str) -> float:
-    v = float(text)
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a time >= 0, got {text}")
-    return v
-
-
-def _positive(text: str) -> float:
-    v = float(text)
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
+def _fault_option(key: str):
+    """The argparse type of the option that sets the FaultConfig field `key`: its type and bound."""
+    return field_argument(FaultConfig, key)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,22 +62,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     mode.add_argument("--fast", dest="fast", action="store_true",
                       help="as fast as the link carries; the model clock stands still unless streaming")
     p.add_argument("--seed", type=int, metavar="N", help="override the scene's seed")
-    p.add_argument("--duration", type=_positive, metavar="S",
+    p.add_argument("--duration", type=positive, metavar="S",
                    help="end the stream at model time S (default: run on past the scene's duration_s, "
                         "except for a replay, which ends with the scene)")
-    p.add_argument("--batch-ms", type=_positive, default=5.0, metavar="MS",
+    p.add_argument("--batch-ms", type=positive, default=5.0, metavar="MS",
                    help="time span of one SAMPLES message, and the real-time pacing period (default 5)")
     f = p.add_argument_group("fault injection (override the scene's [faults] table)")
-    f.add_argument("--bit-error-rate", type=_probability, metavar="P", help="per byte of outgoing frames")
-    f.add_argument("--drop-rate", type=_probability, metavar="P", help="per outgoing frame")
-    f.add_argument("--duplicate-rate", type=_probability, metavar="P", help="per outgoing frame")
-    f.add_argument("--stall-at", dest="stall_at_s", type=_time_s, metavar="S",
+    f.add_argument("--bit-error-rate", type=_fault_option("bit_error_rate"), metavar="P",
+                   help="per byte of outgoing frames")
+    f.add_argument("--drop-rate", type=_fault_option("drop_rate"), metavar="P", help="per outgoing frame")
+    f.add_argument("--duplicate-rate", type=_fault_option("duplicate_rate"), metavar="P", help="per outgoing frame")
+    f.add_argument("--stall-at", dest="stall_at_s", type=_fault_option("stall_at_s"), metavar="S",
                    help="stop sending at model time S ...")
-    f.add_argument("--stall-ms", type=_positive, metavar="N", help="... for N ms")
-    f.add_argument("--reboot-at", dest="reboot_at_s", type=_time_s, metavar="S",
+    f.add_argument("--stall-ms", type=positive, metavar="N", help="... for N ms")
+    f.add_argument("--reboot-at", dest="reboot_at_s", type=_fault_option("reboot_at_s"), metavar="S",
                    help="reboot at model time S (sequence and device clock restart)")
     f.add_argument("--reboot-to", choices=("idle", "streaming"), help="state after the reboot (default idle)")
-    f.add_argument("--disconnect-at", dest="disconnect_at_s", type=_time_s, metavar="S",
+    f.add_argument("--disconnect-at", dest="disconnect_at_s", type=_fault_option("disconnect_at_s"), metavar="S",
                    help="close the link at model time S")
     f.add_argument("--fault-seed", type=int, metavar="N",
                    help="seed of the injected faults (default: the scene's seed)")

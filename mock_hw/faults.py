@@ -3,19 +3,24 @@
 frames and counts what it did, so tests can compare injected with detected."""
 from __future__ import annotations
 
-import math
+import typing
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Callable
 
 import numpy as np
 
+from rigcore.config import Where, field_value, read_config, setting
 from rigcore.errors import SceneError, UserError
 
 REBOOT_TO = ("idle", "streaming")
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+def _probability(default: float, help: str):
+    return setting(default, help, ge=0.0, le=1.0)
+
+
+def _time_s(help: str):
+    return setting(None, help, ge=0.0)
 
 
 @dataclass(frozen=True)
@@ -23,60 +28,44 @@ class FaultConfig:
     """What to inject. Rates are probabilities; times are model seconds (the device clock until
     the first reboot)."""
 
-    bit_error_rate: float = 0.0
-    """Probability that a byte of an outgoing frame (after framing) has one bit flipped."""
-    drop_rate: float = 0.0
-    """Probability that an outgoing frame is not sent."""
-    duplicate_rate: float = 0.0
-    """Probability that an outgoing frame is sent twice."""
-    stall_at_s: float | None = None
-    """Model time at which the rig stops sending for `stall_ms` (wall-clock) milliseconds."""
-    stall_ms: float = 0.0
-    reboot_at_s: float | None = None
-    """Model time at which the rig reboots: sample sequence and device clock restart at 0."""
-    reboot_to: str = "idle"
-    """State after the reboot: 'idle' (discs stopped, stream off, as after power-up) or
-    'streaming' (the stream goes on with the new sequence and clock)."""
-    disconnect_at_s: float | None = None
-    """Model time at which the rig closes the link (host loss for the rig)."""
-    seed: int | None = None
-    """Seed of the injector's random draws; None: the scene's seed."""
+    bit_error_rate: float = _probability(0.0, "Probability that a byte of an outgoing frame (after framing) has one "
+                                              "bit flipped.")
+    drop_rate: float = _probability(0.0, "Probability that an outgoing frame is not sent.")
+    duplicate_rate: float = _probability(0.0, "Probability that an outgoing frame is sent twice.")
+    stall_at_s: float | None = _time_s("Model time at which the rig stops sending for `stall_ms` (wall-clock) "
+                                       "milliseconds.")
+    stall_ms: float = setting(0.0, ge=0.0)
+    reboot_at_s: float | None = _time_s("Model time at which the rig reboots: sample sequence and device clock "
+                                        "restart at 0.")
+    reboot_to: str = setting("idle", "State after the reboot: 'idle' (discs stopped, stream off, as after "
+                                     "power-up) or 'streaming' (the stream goes on with the new sequence and "
+                                     "clock).", choices=REBOOT_TO)
+    disconnect_at_s: float | None = _time_s("Model time at which the rig closes the link (host loss for the rig).")
+    seed: int | None = setting(None, "Seed of the injector's random draws; None: the scene's seed.", ge=0)
 
     @property
     def any_frame_faults(self) -> bool:
         return self.bit_error_rate > 0 or self.drop_rate > 0 or self.duplicate_rate > 0
 
     def validated(self, label: Callable[[str], str], error: type[UserError] = UserError) -> "FaultConfig":
-        """Self, or `error` with a message naming the key as `label(key)` (a scene file's
-        `faults.key` or a command-line option)."""
-        for name in ("bit_error_rate", "drop_rate", "duplicate_rate"):
-            v = getattr(self, name)
-            if not (_is_number(v) and 0.0 <= v <= 1.0):
-                raise error(f"{label(name)}: must be a probability in [0, 1], got {v!r}")
-        for name in ("stall_at_s", "reboot_at_s", "disconnect_at_s"):
-            v = getattr(self, name)
-            if v is not None and not (_is_number(v) and math.isfinite(v) and v >= 0):
-                raise error(f"{label(name)}: must be a time >= 0 s, got {v!r}")
-        if not (_is_number(self.stall_ms) and 0 <= self.stall_ms < math.inf):
-            raise error(f"{label('stall_ms')}: must be >= 0, got {self.stall_ms!r}")
+        """Self, or `error` with a message naming the key as `label(key)` (a command-line option)
+        and the bound."""
+        return self._checked(Where("", error=error, label=label))
+
+    def _checked(self, where: Where) -> "FaultConfig":
+        hints = typing.get_type_hints(FaultConfig)
+        for f in fields(self):
+            field_value(f, hints[f.name], getattr(self, f.name), where)
         if self.stall_at_s is not None and self.stall_ms <= 0:
-            raise error(f"{label('stall_ms')}: must be > 0 when {label('stall_at_s')} is given")
-        if self.reboot_to not in REBOOT_TO:
-            raise error(f"{label('reboot_to')}: must be one of {', '.join(REBOOT_TO)}, got {self.reboot_to!r}")
-        if self.seed is not None and not (isinstance(self.seed, int) and not isinstance(self.seed, bool)
-                                          and self.seed >= 0):
-            raise error(f"{label('seed')}: must be a non-negative integer, got {self.seed!r}")
+            raise where.fail("stall_ms", f"must be > 0 when {where.name('stall_at_s')} is given")
         return self
 
     @staticmethod
     def from_table(table: dict, file: str) -> "FaultConfig":
         """From a scene's `[faults]` table; unknown keys and bad values raise SceneError naming
-        the file and the key."""
-        known = {f.name for f in fields(FaultConfig)}
-        for key in table:
-            if key not in known:
-                raise SceneError(f"{file}: faults.{key}: unknown key (known: {', '.join(sorted(known))})")
-        return FaultConfig(**table).validated(lambda k: f"{file}: faults.{k}", SceneError)
+        the file, the key and the bound."""
+        where = Where(file, "faults", SceneError)
+        return read_config(FaultConfig, table, where)._checked(where)
 
     def with_overrides(self, **values) -> "FaultConfig":
         """A copy with the given fields replaced, skipping those that are None."""

@@ -6,7 +6,6 @@ from pathlib import Path
 
 from mock_hw.model.scene import Scene
 from mock_hw.model.scene_loader import read_scene_toml, scene_from_dict
-from rigcore.errors import SceneError
 
 from .faults import FaultConfig
 
@@ -18,7 +17,5 @@ def load_mock_scene(path) -> tuple[Scene, FaultConfig]:
     file = str(path)
     data = read_scene_toml(path)
     table = data.pop(FAULTS_TABLE, {})
-    if not isinstance(table, dict):
-        raise SceneError(f"{file}: {FAULTS_TABLE}: expected a table, got {type(table).__name__}")
     faults = FaultConfig.from_table(table, file)
     return scene_from_dict(data, file, Path(path).resolve().parent), faults

@@ -329,7 +329,7 @@ def argument(typ, name: str = "value", **bounds: Any) -> Callable[[str], Any]:
 def field_argument(cls, name: str) -> Callable[[str], Any]:
     """An argparse `type=` for the field `name` of `cls`: its type and bounds."""
     f = next(f for f in dataclasses.fields(cls) if f.name == name)
-    typ = typing.get_type_hints(cls)[name]
+    typ, _ = type_of(cls, name)
     b = bounds_of(f)
     return argument(typ, name, ge=b.ge, gt=b.gt, le=b.le, lt=b.lt, choices=b.choices, check=b.check, finite=b.finite)
 

@@ -57,9 +57,9 @@ def test_bad_scene_key_is_one_line_exit_2(tmp_path):
 
 def test_bad_faults_key_is_one_line_exit_2(tmp_path):
     bad = write_scene(tmp_path / "f.toml", faults={"drop_rat": 0.1})
-    one_line_error(rig_mock("--scene", str(bad)), "f.toml", "faults.drop_rat")
+    one_line_error(rig_mock("--scene", str(bad)), "f.toml", "[faults] drop_rat", "did you mean 'drop_rate'")
     bad = write_scene(tmp_path / "g.toml", faults={"drop_rate": 3})
-    one_line_error(rig_mock("--scene", str(bad)), "g.toml", "faults.drop_rate")
+    one_line_error(rig_mock("--scene", str(bad)), "g.toml", "[faults] drop_rate", "[0, 1]", "got 3")
 
 
 @pytest.mark.parametrize("args, needle", [(["--drop-rate", "1.5"], "--drop-rate"),
