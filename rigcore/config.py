@@ -189,8 +189,8 @@ def _scalar(typ, v: Any, text: bool) -> Any:
     raise _Mismatch(f"expected {expected(typ)}")
 
 
-def convert(typ, v: Any, where: Where, key: str, text: bool = False) -> Any:
-    """`v` as a value of `typ` (no bounds); _Mismatch if it is not one."""
+def convert(typ, v: Any, where: Where, key: str, text: bool = False, require_all: bool = False) -> Any:
+    """`v` as a value of `typ` (no bounds; a table is read with `read_config`); _Mismatch if it is not one."""
     members = _members(typ)
     if members:
         if type(None) in members and (v is None or (text and isinstance(v, str) and v.strip().lower() == "none")):
@@ -199,7 +199,7 @@ def convert(typ, v: Any, where: Where, key: str, text: bool = False) -> Any:
             if m is type(None):
                 continue
             try:
-                return convert(m, v, where, key, text)
+                return convert(m, v, where, key, text, require_all)
             except _Mismatch:
                 pass
         raise _Mismatch(f"expected {expected(typ)}")
@@ -212,7 +212,7 @@ def convert(typ, v: Any, where: Where, key: str, text: bool = False) -> Any:
             raise _Mismatch(f"expected {expected(typ)}")
         item_types = args if fixed else [args[0] if args else Any] * len(v)
         try:
-            items = [x if t is Any else convert(t, x, where, key, text) for t, x in zip(item_types, v)]
+            items = [x if t is Any else convert(t, x, where, key, text, require_all) for t, x in zip(item_types, v)]
         except _Mismatch:
             raise _Mismatch(f"expected {expected(typ)}") from None
         return tuple(items) if origin is tuple else items
@@ -223,7 +223,7 @@ def convert(typ, v: Any, where: Where, key: str, text: bool = False) -> Any:
     if dataclasses.is_dataclass(typ):
         if not isinstance(v, Mapping):
             raise _Mismatch("expected a table")
-        return read_config(typing.cast(type, typ), v, where.sub(key), text=text)
+        return read_config(typing.cast(type, typ), v, where.sub(key), text=text, require_all=require_all)
     if typ is Any:
         return v
     return _scalar(typ, v, text)
@@ -253,10 +253,11 @@ def check_bounds(b: Bounds, v: Any) -> Any:
     return b.check(v) if b.check is not None else v
 
 
-def field_value(f: dataclasses.Field, typ, raw: Any, where: Where, text: bool = False) -> Any:
+def field_value(f: dataclasses.Field, typ, raw: Any, where: Where, text: bool = False,
+                require_all: bool = False) -> Any:
     """One field's typed, bound-checked value from `raw`; the error names the key."""
     try:
-        v = convert(typ, raw, where, f.name, text)
+        v = convert(typ, raw, where, f.name, text, require_all)
     except _Mismatch as exc:
         raise where.fail(f.name, f"{exc}, got {show(raw)}") from None
     try:
@@ -290,7 +291,7 @@ def read_config(cls: type[T], data: Any, where: Where, *, text: bool = False,
     values = {}
     for name, f in fields.items():
         if name in data:
-            values[name] = field_value(f, hints[name], data[name], where, text)
+            values[name] = field_value(f, hints[name], data[name], where, text, require_all)
         elif name in defaults:
             values[name] = defaults[name]
         elif require_all or (f.default is MISSING and f.default_factory is MISSING):

@@ -156,10 +156,10 @@ def test_calibration_file_round_trip(calibrated, tmp_path):
 @pytest.mark.parametrize("edit, needle", [
     (lambda d: d.update(format_version=2), "format_version: version 2 is not supported"),
     (lambda d: d["disc"]["y"].pop("scale_error"), "[disc.y] scale_error: missing"),
-    (lambda d: d["disc"]["z"].update(radius_m="5 mm"), "[disc.z] radius_m: missing, or not a number"),
+    (lambda d: d["disc"]["z"].update(radius_m="5 mm"), "[disc.z] radius_m: expected a number, got \"5 mm\""),
     (lambda d: d["disc"]["x"].update(radius_sigma_m=-1.0), "[disc.x] radius_sigma_m: must be >= 0"),
     (lambda d: d["fit"].update(colour="red"), "[fit] colour: unknown key"),
-    (lambda d: d.update(serial_number=7), "serial_number: missing, or not a string"),
+    (lambda d: d.update(serial_number=7), "serial_number: expected a string, got 7"),
 ])
 def test_bad_calibration_files_name_the_file_and_key(calibrated, tmp_path, edit, needle):
     data = to_toml_dict(read_calibration(calibrated[1]))

@@ -15,6 +15,7 @@ from daq.layout import LogReader, LogWriter, software_version
 from drivers import open_rig
 from estimator.calibration import FitResult, Sweep, default_speeds, fit_calibration, schedule
 from rigcore.batch import SampleBatch
+from rigcore.config import positive
 from rigcore.constants import AXES, STANDARD_GRAVITY_M_S2
 from rigcore.errors import UserError
 from rigcore.riginfo import RigInfo
@@ -23,16 +24,6 @@ HELP = "calibrate the rig at rest: per-disc radius, scale factor, bias and encod
 EXIT_UNRELIABLE = 3
 """Exit status of a sweep whose fit is not reliable (the rig moved, too few speeds, ...)."""
 SESSION_KIND = "calibration-sweep"
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
 
 
 def _speeds(text: str) -> list[float]:
@@ -64,12 +55,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                      help="fit recorded sweeps instead (repeat: one log per pose)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAL.toml", help="calibration file to write")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    p.add_argument("--g", dest="gravity_m_s2", type=_positive, default=STANDARD_GRAVITY_M_S2, metavar="M_S2",
+    p.add_argument("--g", dest="gravity_m_s2", type=positive, default=STANDARD_GRAVITY_M_S2, metavar="M_S2",
                    help=f"local gravity, m/s^2 (default {STANDARD_GRAVITY_M_S2})")
     p.add_argument("--speeds", type=_speeds, metavar="LIST",
                    help="comma-separated |rates| in rad/s, each run both ways (default: 5 levels up to the "
                         "fastest that keeps the readings inside the full scale)")
-    p.add_argument("--dwell-s", type=_positive, default=2.0, metavar="S",
+    p.add_argument("--dwell-s", type=positive, default=2.0, metavar="S",
                    help="time held at each rate once the discs have settled (default 2)")
     p.add_argument("--attitude", action="append", type=_attitude, metavar="ROLL,PITCH",
                    help="the rig's attitude in degrees during the sweep, if known (repeat: one per --from-log); "

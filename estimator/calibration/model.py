@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+from rigcore.config import setting
 from rigcore.constants import AXES
 
 FORMAT_VERSION = 1
@@ -24,17 +25,17 @@ DISC_KEYS = ("radius_m", "radius_sigma_m", "scale_error", "scale_error_sigma", "
 class DiscCalibration:
     """Fitted values of one disc and their 1-sigma uncertainties."""
 
-    radius_m: float
-    radius_sigma_m: float
-    scale_error: float
+    radius_m: float = setting(gt=0)
+    radius_sigma_m: float = setting(ge=0)
+    scale_error: float = setting(ge=-0.5, lt=0.5)
     """True scale factor is 1 + this."""
-    scale_error_sigma: float
-    bias_m_s2: float
-    bias_sigma_m_s2: float
-    phase_offset_rad: float
+    scale_error_sigma: float = setting(ge=0)
+    bias_m_s2: float = setting()
+    bias_sigma_m_s2: float = setting(ge=0)
+    phase_offset_rad: float = setting(ge=-math.pi, le=math.pi)
     """Added to the reported encoder angle: the angle of the sensitive axis."""
-    phase_offset_sigma_rad: float
-    residual_rms_m_s2: float
+    phase_offset_sigma_rad: float = setting(ge=0)
+    residual_rms_m_s2: float = setting(ge=0)
     """RMS of the sample residuals of the fit (noise plus anything the model misses)."""
 
     @property
@@ -47,19 +48,19 @@ class FitSummary:
     """How the calibration was obtained, for the record (file and log)."""
 
     gravity_m_s2: float
-    poses: int
-    attitude_known: bool
-    speeds_rad_s: tuple[float, ...]
+    poses: int = setting(ge=0)
+    attitude_known: bool = setting()
+    speeds_rad_s: tuple[float, ...] = setting()
     """Distinct signed dwell rates found in the data (rounded), all poses."""
-    dwells: int
-    samples: int
-    reduced_chi2: float
+    dwells: int = setting(ge=0)
+    samples: int = setting(ge=0)
+    reduced_chi2: float = setting(finite=False)
     """Largest per-disc reduced chi-square of the window consistency test (1 for a stationary rig)."""
-    body_rate_rad_s: tuple[float, float, float]
+    body_rate_rad_s: tuple[float, float, float] = setting()
     """Body rate about each disc axis seen by the DC level's odd-in-w term (0 at rest)."""
-    attitudes_deg: tuple[tuple[float, float], ...]
+    attitudes_deg: tuple[tuple[float, float], ...] = setting()
     """Roll, pitch (degrees) of each pose: given, or fitted."""
-    attitudes_sigma_deg: tuple[tuple[float, float], ...]
+    attitudes_sigma_deg: tuple[tuple[float, float], ...] = setting()
     """Their 1-sigma (0 for a given attitude)."""
     warnings: tuple[str, ...] = ()
 
