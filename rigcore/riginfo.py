@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from rigcore.config import ConfigError, Where, read_config, setting
+from rigcore.config import ConfigError, Where, read_config, setting, show
 
 DEFAULT_GAP_PERIODS = 2.5
 """A time step longer than this many sample periods counts as a gap (timing jitter stays below)."""
@@ -16,7 +16,7 @@ GAP_HELP = (f"time step between samples counted as a gap (none: {DEFAULT_GAP_PER
 
 def _three_points(v: tuple) -> tuple:
     if len(v) != 3:
-        raise ValueError(f"expected 3 points (x, y, z), got {len(v)}")
+        raise ValueError(f"expected 3 points (x, y, z), got {show(v)}")
     return v
 
 

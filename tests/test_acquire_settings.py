@@ -61,13 +61,13 @@ def test_command_line_overrides_the_file(tmp_path):
 
 
 @pytest.mark.parametrize("table, words", [
-    ({**FULL, "durration": 3}, ["unknown key 'durration'"]),
-    ({**FULL, "duration": -1}, ["key 'duration'", "> 0"]),
+    ({**FULL, "durration": 3}, ["key 'durration': unknown key", "did you mean 'duration'"]),
+    ({**FULL, "duration": -1}, ["key 'duration': must be > 0, got -1"]),
     ({**FULL, "speeds": [1, 2]}, ["key 'speeds'", "three"]),
     ({**FULL, "speed": 3}, ["'speed' and 'speeds'"]),
     ({**FULL, "overwrite": "yes"}, ["key 'overwrite'", "true or false"]),
-    ({**FULL, "tolerance": 1.5}, ["key 'tolerance'"]),
-    ({**FULL, "max_loss": 1.5}, ["key 'max_loss'", "fraction"]),
+    ({**FULL, "tolerance": 1.5}, ["key 'tolerance': must be in (0, 1), got 1.5"]),
+    ({**FULL, "max_loss": 1.5}, ["key 'max_loss': must be in [0, 1], got 1.5"]),
     ({**FULL, "can": "nocolon"}, ["key 'can'", "INTERFACE:CHANNEL"]),
     ({k: v for k, v in FULL.items() if k != "duration"}, ["missing --duration", "'duration' in"]),
     ({**FULL, "bitrate": 500000}, ["key 'bitrate'", "CAN link"]),

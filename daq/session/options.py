@@ -4,11 +4,12 @@ and the typed `SessionSettings` a session runs from."""
 from __future__ import annotations
 
 import argparse
-import math
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
+from rigcore.config import Where, argument, field_argument, read_config, setting, show
 from rigcore.errors import UserError
 from rigcore.tomlfile import read_toml
 
@@ -17,50 +18,13 @@ class SessionError(UserError):
     """A bad session file or option: the message names the file (or option) and the key."""
 
 
-def _number(v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-        raise ValueError(f"expected a number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValueError(f"expected a finite number, got {v!r}")
-    return x
-
-
-def _positive(v: Any) -> float:
-    x = _number(v)
-    if x <= 0:
-        raise ValueError(f"must be > 0, got {v!r}")
-    return x
-
-
-def _non_negative(v: Any) -> float:
-    x = _number(v)
-    if x < 0:
-        raise ValueError(f"must be >= 0, got {v!r}")
-    return x
-
-
-def _fraction(v: Any) -> float:
-    x = _number(v)
-    if not 0 < x < 1:
-        raise ValueError(f"must be between 0 and 1, got {v!r}")
-    return x
-
-
-def _share(v: Any) -> float:
-    x = _number(v)
-    if not 0 <= x <= 1:
-        raise ValueError(f"must be a fraction from 0 to 1, got {v!r}")
-    return x
-
-
-def _text(v: Any) -> str:
-    if not isinstance(v, str) or not v.strip():
+def _text(v: str) -> str:
+    if not v.strip():
         raise ValueError(f"expected a non-empty string, got {v!r}")
     return v.strip()
 
 
-def _can(v: Any) -> str:
+def _can(v: str) -> str:
     s = _text(v)
     interface, sep, channel = s.partition(":")
     if not sep or not interface or not channel:
@@ -68,7 +32,7 @@ def _can(v: Any) -> str:
     return s
 
 
-def _framing(v: Any) -> str:
+def _framing(v: str) -> str:
     from wire.links import byte_framing
 
     name = _text(v)
@@ -76,30 +40,22 @@ def _framing(v: Any) -> str:
     return name
 
 
-def _bitrate(v: Any) -> int:
-    x = _number(v)
-    if x <= 0 or not x.is_integer():
-        raise ValueError(f"must be a positive whole number of bit/s, got {v!r}")
-    return int(x)
+def _bitrate(v: float) -> int:
+    if not v.is_integer():
+        raise ValueError(f"must be a positive whole number of bit/s, got {v:g}")
+    return int(v)
 
 
-def _speeds(v: Any) -> list[float]:
-    parts = v.split(",") if isinstance(v, str) else v
-    if not isinstance(parts, (list, tuple)) or len(parts) != 3:
-        raise ValueError(f"expected three rates X,Y,Z in rad/s, got {v!r}")
-    return [_number(p) for p in parts]
-
-
-def _bool(v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise ValueError(f"expected true or false, got {v!r}")
+def _three(v: list[float]) -> list[float]:
+    if len(v) != 3:
+        raise ValueError(f"expected three rates X,Y,Z in rad/s, got {show(v)}")
     return v
 
 
-def _methods(v: Any) -> list[str]:
+def _methods(v: str | list[str]) -> list[str]:
     items = [v] if isinstance(v, str) else v
-    if not isinstance(items, (list, tuple)) or not items:
-        raise ValueError(f"expected a method name or a list of them, got {v!r}")
+    if not items:
+        raise ValueError("expected a method name or a list of them, got none")
     return [_text(m) for m in items]
 
 
@@ -113,8 +69,6 @@ def _params(v: Any) -> dict[str, str]:
             out[str(k).replace("-", "_")] = str(x).lower() if isinstance(x, bool) else str(x)
         return out
     items = [v] if isinstance(v, str) else v
-    if not isinstance(items, (list, tuple)):
-        raise ValueError(f"expected NAME=VALUE strings or a table, got {v!r}")
     out = {}
     for item in items:
         key, sep, value = _text(item).partition("=")
@@ -124,73 +78,91 @@ def _params(v: Any) -> dict[str, str]:
     return out
 
 
+DEFAULT_LIVE_METHOD = "kalman"
+
+
+def _option(flags: tuple[str, ...], help: str, metavar: str | None = None, kind: str = "value", **bounds: Any):
+    """A session-file key that is also a command-line option; None: not given."""
+    return setting(None, help, flags=flags, metavar=metavar, kind=kind, **bounds)
+
+
+@dataclass(frozen=True)
+class SessionFile:
+    """The keys of a session file, each with its command-line option, in the order `rig acquire
+    --help` lists them (docs/acquisition.md)."""
+
+    port: str | None = _option(("--port",), "serial link: device, pty path or pyserial URL (socket://host:port)",
+                               "URL", check=_text)
+    can: str | None = _option(("--can",), "CAN link through python-can, e.g. socketcan:can0, virtual:rig, "
+                              "slcan:/dev/ttyACM0?sleep_after_open=0", "INTERFACE:CHANNEL", check=_can)
+    bitrate: float | None = _option(("--bitrate",), "CAN bit rate in bit/s (default 1000000)", "B", gt=0,
+                                    check=_bitrate)
+    framing: str | None = _option(("--framing",), "byte framing of a serial link: cobs-crc (default) or rs-fec "
+                                  "(Reed-Solomon protected frames for a line with bit errors; the rig must use the "
+                                  "same)", "NAME", check=_framing)
+    speed: float | None = _option(("--speed",), "the same signed spin rate for every disc, rad/s", "RAD_S")
+    speeds: list[float] | None = _option(("--speeds",), "signed spin rate of the discs about X, Y, Z, rad/s", "X,Y,Z",
+                                         check=_three)
+    duration: float | None = _option(("--duration",), "seconds to record once every disc is at speed (the rig's "
+                                     "clock)", "S", gt=0)
+    output: str | None = _option(("-o", "--output"), "output HDF5 log", "RUN.h5", check=_text)
+    method: str | list[str] | None = _option(
+        ("--method",), "run this estimator live into /estimates/<method> (repeatable; "
+        f"default {DEFAULT_LIVE_METHOD}; none: no live estimate)", "M", "append", check=_methods)
+    param: dict | list[str] | str | None = _option(("--param",), "estimator parameter NAME=VALUE (repeatable)",
+                                                   "NAME=VALUE", "append", check=_params)
+    overwrite: bool | None = _option(("--overwrite",), "replace an existing output file (only once the new one is "
+                                     "complete)", kind="flag")
+    reversal_period: float | None = _option(("--reversal-period",), "reverse every disc's direction every S seconds "
+                                            "of recording", "S", gt=0)
+    can_log: str | None = _option(("--can-log",), "also keep every CAN frame in FILE (.blf, .asc, .log: python-can's "
+                                  "writers)", "FILE", check=_text)
+    tolerance: float | None = _option(("--tolerance",), "a disc is at speed within this fraction of its target (at "
+                                      "least 1 rad/s; default 0.02)", "F", gt=0, lt=1)
+    spin_up_timeout: float | None = _option(("--spin-up-timeout",), "give up if the discs are not at speed after S "
+                                            "seconds (default 30)", "S", gt=0)
+    reconnect_s: float | None = _option(("--reconnect-s",), "after a lost link, try to reconnect for up to S seconds "
+                                        "(default 0: end the run)", "S", ge=0)
+    max_loss: float | None = _option(("--max-loss",), "a session that loses more than this fraction of its rows "
+                                     "(gaps, reconnections) exits with status 3 (default 0: any loss)", "FRACTION",
+                                     ge=0, le=1)
+    progress: bool | None = _option(("--progress",), "status line even when stderr is not a terminal (one line per "
+                                    "update)", kind="flag")
+    quiet: bool | None = _option(("--quiet",), "no status line", kind="flag")
+    plot: bool | None = _option(("--plot",), "show the channels, disc speeds and estimates live in a window",
+                                kind="flag")
+    cal: str | None = _option(("--cal",), "apply this calibration (rig calibrate) to the live estimators; it is "
+                              "stored in the log (attribute calibration), the samples stay raw", "CAL.toml",
+                              check=_text)
+
+
 @dataclass(frozen=True)
 class Option:
-    """One setting: its session-file key, its command-line flags, how a value is checked."""
+    """One setting: its session-file key, its command-line flags and help (from `SessionFile`)."""
 
     key: str
     flags: tuple[str, ...]
-    convert: Callable[[Any], Any]
     help: str
     metavar: str | None = None
     kind: str = "value"
     """'value', 'flag' (--x / --no-x), or 'append' (repeatable)."""
 
 
-DEFAULT_LIVE_METHOD = "kalman"
-
-OPTIONS: tuple[Option, ...] = (
-    Option("port", ("--port",), _text, "serial link: device, pty path or pyserial URL (socket://host:port)", "URL"),
-    Option("can", ("--can",), _can, "CAN link through python-can, e.g. socketcan:can0, virtual:rig, "
-           "slcan:/dev/ttyACM0?sleep_after_open=0", "INTERFACE:CHANNEL"),
-    Option("bitrate", ("--bitrate",), _bitrate, "CAN bit rate in bit/s (default 1000000)", "B"),
-    Option("framing", ("--framing",), _framing, "byte framing of a serial link: cobs-crc (default) or rs-fec "
-           "(Reed-Solomon protected frames for a line with bit errors; the rig must use the same)", "NAME"),
-    Option("speed", ("--speed",), _number, "the same signed spin rate for every disc, rad/s", "RAD_S"),
-    Option("speeds", ("--speeds",), _speeds, "signed spin rate of the discs about X, Y, Z, rad/s", "X,Y,Z"),
-    Option("duration", ("--duration",), _positive,
-           "seconds to record once every disc is at speed (the rig's clock)", "S"),
-    Option("output", ("-o", "--output"), _text, "output HDF5 log", "RUN.h5"),
-    Option("method", ("--method",), _text, "run this estimator live into /estimates/<method> (repeatable; "
-           f"default {DEFAULT_LIVE_METHOD}; none: no live estimate)",
-           "M", "append"),
-    Option("param", ("--param",), _text, "estimator parameter NAME=VALUE (repeatable)", "NAME=VALUE", "append"),
-    Option("overwrite", ("--overwrite",), _bool, "replace an existing output file (only once the new one is "
-           "complete)", kind="flag"),
-    Option("reversal_period", ("--reversal-period",), _positive,
-           "reverse every disc's direction every S seconds of recording", "S"),
-    Option("can_log", ("--can-log",), _text, "also keep every CAN frame in FILE (.blf, .asc, .log: "
-           "python-can's writers)", "FILE"),
-    Option("tolerance", ("--tolerance",), _fraction,
-           "a disc is at speed within this fraction of its target (at least 1 rad/s; default 0.02)", "F"),
-    Option("spin_up_timeout", ("--spin-up-timeout",), _positive,
-           "give up if the discs are not at speed after S seconds (default 30)", "S"),
-    Option("reconnect_s", ("--reconnect-s",), _non_negative,
-           "after a lost link, try to reconnect for up to S seconds (default 0: end the run)", "S"),
-    Option("max_loss", ("--max-loss",), _share,
-           "a session that loses more than this fraction of its rows (gaps, reconnections) exits with "
-           "status 3 (default 0: any loss)", "FRACTION"),
-    Option("progress", ("--progress",), _bool, "status line even when stderr is not a terminal "
-           "(one line per update)", kind="flag"),
-    Option("quiet", ("--quiet",), _bool, "no status line", kind="flag"),
-    Option("plot", ("--plot",), _bool, "show the channels, disc speeds and estimates live in a window",
-           kind="flag"),
-    Option("cal", ("--cal",), _text, "apply this calibration (rig calibrate) to the live estimators; it is "
-           "stored in the log (attribute calibration), the samples stay raw", "CAL.toml"),
-)
+OPTIONS: tuple[Option, ...] = tuple(
+    Option(f.name, f.metadata["flags"], f.metadata["help"], f.metadata["metavar"], f.metadata["kind"])
+    for f in dataclasses.fields(SessionFile))
 OPTION_BY_KEY = {o.key: o for o in OPTIONS}
 EXCLUSIVE = (("port", "can"), ("speed", "speeds"))
 """Pairs of keys of which one is given; one given on the command line replaces both from a file."""
+_SESSION_WHERE = Where("", error=SessionError, label=lambda key: f"key {key!r}")
 
 
 def _argparse_type(option: Option):
-    def convert(text: str):
-        try:
-            return option.convert(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-    convert.__name__ = option.key  # argparse names the type in its message
-    return convert
+    """The option's value from one command-line word: the field's type and bounds (an element of
+    a repeatable option is one non-empty string)."""
+    if option.kind == "append":
+        return argument(str, option.key, check=_text)
+    return field_argument(SessionFile, option.key)
 
 
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
@@ -212,27 +184,12 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
 def read_session_file(path: Path) -> dict[str, Any]:
     """The session file's settings, checked key by key (unknown key, bad value: SessionError)."""
     data = read_toml(path, SessionError, "session file")
-    out = {}
-    for key, value in data.items():
-        option = OPTION_BY_KEY.get(key)
-        if option is None:
-            raise SessionError(f"{path}: unknown key {key!r} (known: {', '.join(OPTION_BY_KEY)})")
-        try:
-            out[key] = _file_value(option, value)
-        except ValueError as exc:
-            raise SessionError(f"{path}: key {key!r}: {exc}") from None
+    settings = read_config(SessionFile, data, dataclasses.replace(_SESSION_WHERE, file=str(path)))
+    out = {key: getattr(settings, key) for key in data}
     for a, b in EXCLUSIVE:
         if a in out and b in out:
             raise SessionError(f"{path}: keys {a!r} and {b!r} exclude each other")
     return out
-
-
-def _file_value(option: Option, value: Any) -> Any:
-    if option.key == "method":
-        return _methods(value)
-    if option.key == "param":
-        return _params(value)
-    return option.convert(value)
 
 
 def merge(command_line: dict[str, Any], file_settings: dict[str, Any]) -> dict[str, Any]:
