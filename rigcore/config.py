@@ -62,7 +62,8 @@ NO_BOUNDS = Bounds()
 def setting(default: Any = MISSING, help: str = "", *, default_factory: Any = MISSING, ge: float | None = None,
             gt: float | None = None, le: float | None = None, lt: float | None = None, choices=None,
             check: Callable[[Any], Any] | None = None, finite: bool = True, **extra: Any) -> Any:
-    """A dataclass field with its help text and bounds (`extra`: more metadata, e.g. command-line flags)."""
+    """A dataclass field with its help text and bounds. `extra`: more metadata: `expect` (what a
+    value looks like, for messages), `broadcast` (one number for every element), command-line flags."""
     bounds = Bounds(ge, gt, le, lt, tuple(choices) if choices is not None else None, check, finite)
     metadata = {"help": help, "bounds": bounds, **extra}
     if default_factory is not MISSING:
@@ -255,15 +256,35 @@ def check_bounds(b: Bounds, v: Any) -> Any:
 
 def field_value(f: dataclasses.Field, typ, raw: Any, where: Where, text: bool = False,
                 require_all: bool = False) -> Any:
-    """One field's typed, bound-checked value from `raw`; the error names the key."""
+    """One field's typed, bound-checked value from `raw`; the error names the key. A field with
+    `broadcast=True` takes one number for every element of its fixed-length tuple (per disc)."""
+    value = raw
+    if f.metadata.get("broadcast") and isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        value = [raw] * len(typing.get_args(_members(typ)[0] if _members(typ) else typ))
     try:
-        v = convert(typ, raw, where, f.name, text, require_all)
+        v = convert(typ, value, where, f.name, text, require_all)
     except _Mismatch as exc:
-        raise where.fail(f.name, f"{exc}, got {show(raw)}") from None
+        what = f"expected {f.metadata['expect']}" if "expect" in f.metadata else str(exc)
+        if f.metadata.get("broadcast") and "expect" not in f.metadata:
+            what = what.replace("expected ", "expected a number or ", 1)
+        raise where.fail(f.name, f"{what}, got {show(raw)}") from None
     try:
         return check_bounds(bounds_of(f), v)
     except ValueError as exc:
         raise where.fail(f.name, str(exc)) from None
+
+
+def read_field(cls, name: str, data: Mapping[str, Any], where: Where, text: bool = False) -> Any:
+    """The field `name` of `cls` from `data` (its default if absent), checked as `read_config` would:
+    for a key that decides how the rest of a table is read (a motion's kind)."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    if name in data:
+        return field_value(f, typing.get_type_hints(cls)[name], data[name], where, text)
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:
+        return f.default_factory()  # type: ignore[operator]  # a field with a factory: callable
+    raise where.fail(name, "missing (required)")
 
 
 def unknown_key(where: Where, key: str, known) -> UserError:

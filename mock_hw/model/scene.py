@@ -13,6 +13,7 @@ from typing import Union
 
 import numpy as np
 
+from rigcore.config import setting
 from rigcore.errors import SceneError
 
 Vec3 = tuple[float, float, float]
@@ -27,28 +28,42 @@ MIN_REVERSAL_PERIOD_S = 1e-3
 """Shortest spin-reversal period (the disc model adds a segment at every reversal)."""
 
 
+def _non_empty(v: tuple) -> tuple:
+    if not v:
+        raise ValueError("expected a non-empty list of numbers, got []")
+    return v
+
+
+def _axes(v: str) -> str:
+    if not v or any(a not in "xyz" for a in v):
+        raise ValueError(f'expected letters from "xyz", e.g. "xyz" or "zx", got "{v}"')
+    return v
+
+
 @dataclass(frozen=True)
 class RigConfig:
     """What the rig is and reports about itself (nominal values), plus rig-wide settings."""
 
     serial_number: str = "SIM-0001"
-    sampling: Union[float, str] = 4000.0
+    sampling: Union[float, str] = setting(4000.0, gt=0, le=MAX_ODR_HZ, choices=(QUARTER_TURN,),
+                                          expect=f'a number (samples/s) or "{QUARTER_TURN}"')
     """Output data rate in samples/s, or "quarter-turn" (triggered by the disc about X)."""
-    disc_rates_rad_s: Vec3 = (100.0, 100.0, 100.0)
+    disc_rates_rad_s: Vec3 = setting((100.0, 100.0, 100.0), broadcast=True)
     """Initial target spin rate of each disc relative to the body (signed)."""
-    radius_m: Vec3 = (0.005, 0.005, 0.005)
+    radius_m: Vec3 = setting((0.005, 0.005, 0.005), gt=0, broadcast=True)
     """Nominal sensor radius of each disc (reported by rig_info)."""
-    centre_m: tuple[Vec3, Vec3, Vec3] = ((0.0, 0.0, 0.0),) * 3
+    centre_m: tuple[Vec3, Vec3, Vec3] = setting(((0.0, 0.0, 0.0),) * 3,
+                                                expect="3 lists of 3 numbers (x, y, z per disc)")
     """Nominal disc centre positions in the body frame (reported by rig_info)."""
-    encoder_offset_rad: Vec3 = (0.0, 0.0, 0.0)
+    encoder_offset_rad: Vec3 = setting((0.0, 0.0, 0.0), broadcast=True)
     """Nominal angle from encoder zero to the sensitive axis (the firmware corrects by it)."""
-    encoder_cpr: int = 65536
+    encoder_cpr: int = setting(65536, ge=1)
     encoder_quantise: bool = False
-    accel_lsb_m_s2: float = 1e-6
-    accel_full_scale_m_s2: float = 8 * 9.80665
-    max_rate_rad_s: float = 200.0
-    spin_up_tau_s: float = 0.0
-    spin_reversal_period_s: float = 0.0
+    accel_lsb_m_s2: float = setting(1e-6, gt=0)
+    accel_full_scale_m_s2: float = setting(8 * 9.80665, gt=0)
+    max_rate_rad_s: float = setting(200.0, gt=0)
+    spin_up_tau_s: float = setting(0.0, ge=0)
+    spin_reversal_period_s: float = setting(0.0, ge=0)
     start_from_rest: bool = False
 
     @property
@@ -65,13 +80,13 @@ class RigConfig:
 class DiscConfig:
     """The TRUE properties of one disc (they may differ from the rig's nominal ones)."""
 
-    radius_m: float = 0.005
+    radius_m: float = setting(0.005, gt=0)
     centre_m: Vec3 = (0.0, 0.0, 0.0)
     encoder_offset_rad: float = 0.0
     initial_angle_rad: float = 0.0
-    spin_up_tau_s: float = 0.0
-    ripple_fraction: float = 0.0
-    ripple_freq_hz: float = 0.0
+    spin_up_tau_s: float = setting(0.0, ge=0)
+    ripple_fraction: float = setting(0.0, ge=0, lt=1)
+    ripple_freq_hz: float = setting(0.0, ge=0)
     """Frequency of the speed ripple; 0 means once per revolution."""
     ripple_phase_rad: float = 0.0
 
@@ -82,17 +97,17 @@ class SensorConfig:
 
     bias_m_s2: float = 0.0
     drift_m_s3: float = 0.0
-    bias_walk_m_s2_rts: float = 0.0
+    bias_walk_m_s2_rts: float = setting(0.0, ge=0)
     """Bias random walk: the bias changes by N(0, (this)^2 * dt) over dt seconds."""
-    noise_var_m2_s4: float = 0.0
+    noise_var_m2_s4: float = setting(0.0, ge=0)
     """White-noise variance per sample (resolved from noise_density_m_s2_rthz if that was given)."""
-    noise_density_m_s2_rthz: float = 0.0
-    scale_error: float = 0.0
+    noise_density_m_s2_rthz: float = setting(0.0, ge=0)
+    scale_error: float = setting(0.0, ge=-0.5, lt=0.5)
     cross_tangential: float = 0.0
     cross_normal: float = 0.0
-    lsb_m_s2: float = 0.0
-    full_scale_m_s2: float = 0.0
-    jitter_s: float = 0.0
+    lsb_m_s2: float = setting(0.0, ge=0)
+    full_scale_m_s2: float = setting(0.0, ge=0)
+    jitter_s: float = setting(0.0, ge=0)
     temp_coeff_m_s2_degc: float = 0.0
 
 
@@ -102,7 +117,7 @@ class TemperatureConfig:
 
     start_degc: float = 25.0
     end_degc: float = 25.0
-    ramp_s: float = 0.0
+    ramp_s: float = setting(0.0, ge=0)
 
     def at(self, t_s):
         """Temperature (degC) at time(s) t_s."""
@@ -138,11 +153,11 @@ class SinesMotion:
     kind: str = "sines"
     accel_offset_m_s2: Vec3 = (0.0, 0.0, 9.80665)
     accel_amp_m_s2: Vec3 = (0.0, 0.0, 0.0)
-    accel_freq_hz: Vec3 = (0.0, 0.0, 0.0)
+    accel_freq_hz: Vec3 = setting((0.0, 0.0, 0.0), ge=0)
     accel_phase_rad: Vec3 = (0.0, 0.0, 0.0)
     omega_offset_rad_s: Vec3 = (0.0, 0.0, 0.0)
     omega_amp_rad_s: Vec3 = (0.0, 0.0, 0.0)
-    omega_freq_hz: Vec3 = (0.0, 0.0, 0.0)
+    omega_freq_hz: Vec3 = setting((0.0, 0.0, 0.0), ge=0)
     omega_phase_rad: Vec3 = (0.0, 0.0, 0.0)
 
 
@@ -151,20 +166,20 @@ class QuadcopterMotion:
     """A smooth flight: attitude and world acceleration as random sums of sinusoids."""
 
     kind: str = "quadcopter"
-    intensity: float = 1.0
+    intensity: float = setting(1.0, ge=0)
     """Scales every amplitude below."""
-    path_freq_hz: float = 0.5
+    path_freq_hz: float = setting(0.5, gt=0)
     """Highest frequency of the smooth path (attitude and acceleration)."""
-    gust_freq_hz: float = 4.0
+    gust_freq_hz: float = setting(4.0, gt=0)
     """Highest frequency of the gust content."""
-    tilt_rad: float = 0.3
-    yaw_rad: float = 1.0
-    accel_m_s2: float = 2.0
-    vertical_accel_m_s2: float = 1.0
-    gust_m_s2: float = 1.0
-    gust_tilt_rad: float = 0.06
-    components: int = 4
-    gust_components: int = 3
+    tilt_rad: float = setting(0.3, ge=0)
+    yaw_rad: float = setting(1.0, ge=0)
+    accel_m_s2: float = setting(2.0, ge=0)
+    vertical_accel_m_s2: float = setting(1.0, ge=0)
+    gust_m_s2: float = setting(1.0, ge=0)
+    gust_tilt_rad: float = setting(0.06, ge=0)
+    components: int = setting(4, ge=1)
+    gust_components: int = setting(3, ge=0)
 
 
 @dataclass(frozen=True)
@@ -177,16 +192,16 @@ class FlightMotion:
     force between vibration_low_hz and max_freq_hz."""
 
     kind: str = "flight"
-    accel_rms_m_s2: Vec3 = (0.7, 0.7, 1.0)
+    accel_rms_m_s2: Vec3 = setting((0.7, 0.7, 1.0), ge=0)
     """RMS of each body axis' specific force about its mean (0, 0, g), vibration excluded."""
-    rate_rms_rad_s: Vec3 = (1.0, 1.0, 0.6)
-    accel_corner_hz: float = 1.5
-    rate_corner_hz: float = 2.0
-    max_freq_hz: float = 50.0
-    vibration_rms_m_s2: float = 0.2
+    rate_rms_rad_s: Vec3 = setting((1.0, 1.0, 0.6), ge=0)
+    accel_corner_hz: float = setting(1.5, ge=0)
+    rate_corner_hz: float = setting(2.0, ge=0)
+    max_freq_hz: float = setting(50.0, ge=0)
+    vibration_rms_m_s2: float = setting(0.2, ge=0)
     """RMS of the flat vibration band, per axis."""
-    vibration_low_hz: float = 20.0
-    components: int = 120
+    vibration_low_hz: float = setting(20.0, ge=0)
+    components: int = setting(120, ge=1, le=2000)
     """Sinusoids per channel (spectrum and vibration each)."""
 
 
@@ -195,12 +210,12 @@ class RateTableMotion:
     """Constant-rate steps about one body axis at a time (smooth transitions), gravity only."""
 
     kind: str = "rate-table"
-    steps_rad_s: tuple[float, ...] = (0.0, 1.0, -2.0)
+    steps_rad_s: tuple[float, ...] = setting((0.0, 1.0, -2.0), check=_non_empty)
     """The rates held in turn about each axis."""
-    axes: str = "xyz"
+    axes: str = setting("xyz", check=_axes)
     """The body axes, in order, that the steps are applied about."""
-    step_s: float = 5.0
-    transition_s: float = 0.2
+    step_s: float = setting(5.0, gt=0)
+    transition_s: float = setting(0.2, gt=0)
     roll_deg: float = 0.0
     pitch_deg: float = 0.0
     yaw_deg: float = 0.0
