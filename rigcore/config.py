@@ -34,6 +34,7 @@ class Bounds:
     le: float | None = None
     lt: float | None = None
     choices: tuple | None = None
+    """The allowed strings or integers (a number of a field that may also be a string is bounded instead)."""
     check: Callable[[Any], Any] | None = None
     """Called with the typed value; returns the value to keep or raises ValueError saying what is wrong."""
     finite: bool = True

@@ -120,7 +120,7 @@ def test_readings_beyond_the_full_scale_are_flagged_not_clipped_in_silence(tmp_p
 MODEL_LIMITS = [
     # (order, scene change, words): would hang, or allocate without end
     (20, {"rig": {"sampling": 1e12}}, ["[rig] sampling", "1e+06"]),
-    (21, {"duration_s": 1e300}, ["duration_s", "9.007e+09"]),
+    (21, {"duration_s": 1e300}, ["duration_s", "9.0072e+09"]),
     (22, {"rig": {"spin_reversal_period_s": 1e-300}}, ["[rig] spin_reversal_period_s", "0.001"]),
 ]
 
