@@ -72,6 +72,12 @@ def setting(default: Any = MISSING, help: str = "", *, default_factory: Any = MI
     return dataclasses.field(default=default, metadata=metadata)
 
 
+def like(cls, name: str, default: Any = MISSING) -> Any:
+    """A field with the help and bounds of the field `name` of `cls` (one key read in two shapes)."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return dataclasses.field(default=default, metadata=f.metadata)
+
+
 def bounds_of(f: dataclasses.Field) -> Bounds:
     return f.metadata.get("bounds", NO_BOUNDS)
 
@@ -246,7 +252,7 @@ def check_bounds(b: Bounds, v: Any) -> Any:
     for x in _numbers_in(v):
         if not math.isfinite(x):
             if b.finite:
-                raise ValueError(f"expected a finite number, got {x}")
+                raise ValueError(" ".join(filter(None, ("expected a finite number", b.describe()))) + f", got {x}")
             continue
         if b.violated(x):
             raise ValueError(f"must be {b.describe()}, got {x:g}")

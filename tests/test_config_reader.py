@@ -68,7 +68,7 @@ def test_the_messages_name_file_key_and_bound():
     assert error_of({}) == "f.toml: [table] rate_hz: missing (required)"
     assert error_of({"rate_hz": "fast"}) == 'f.toml: [table] rate_hz: expected a number, got "fast"'
     assert error_of({"rate_hz": True}) == "f.toml: [table] rate_hz: expected a number, got true"
-    assert error_of({"rate_hz": math.inf}) == "f.toml: [table] rate_hz: expected a finite number, got inf"
+    assert error_of({"rate_hz": math.inf}) == "f.toml: [table] rate_hz: expected a finite number > 0, got inf"
     assert error_of({"rate_hz": 1, "count": 1.5}) == "f.toml: [table] count: expected an integer, got 1.5"
     assert error_of({"rate_hz": 1, "point_m": [1, 2]}) == (
         "f.toml: [table] point_m: expected a number or a list of 3 numbers, got [1, 2]")

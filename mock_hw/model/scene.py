@@ -13,7 +13,7 @@ from typing import Union
 
 import numpy as np
 
-from rigcore.config import setting
+from rigcore.config import Where, read_field, setting
 from rigcore.errors import SceneError
 
 Vec3 = tuple[float, float, float]
@@ -250,12 +250,12 @@ class Scene:
     """One simulated run: duration, seed, rig, per-disc truth, sensor errors, motion."""
 
     path: str
-    duration_s: float
-    seed: int
-    rig: RigConfig
-    motion: MotionConfig
-    discs: tuple[DiscConfig, DiscConfig, DiscConfig]
-    sensors: tuple[SensorConfig, SensorConfig, SensorConfig]
+    duration_s: float = setting(gt=0, le=MAX_DURATION_S)
+    seed: int = setting(ge=0)
+    rig: RigConfig = setting()
+    motion: MotionConfig = setting()
+    discs: tuple[DiscConfig, DiscConfig, DiscConfig] = setting()
+    sensors: tuple[SensorConfig, SensorConfig, SensorConfig] = setting()
     temperature: TemperatureConfig = field(default_factory=TemperatureConfig)
     description: str = ""
 
@@ -275,17 +275,13 @@ class Scene:
     def with_overrides(self, duration_s: float | None = None, seed: int | None = None) -> "Scene":
         """The same scene with a different duration and/or seed (None keeps the scene's)."""
         new = self
+        where = Where(self.path, error=SceneError)
         if duration_s is not None:
-            duration_s = float(duration_s)
-            if not 0.0 < duration_s <= MAX_DURATION_S:
-                raise SceneError(f"{self.path}: duration_s: must be > 0 and at most {MAX_DURATION_S:.4g} s, "
-                                 f"got {duration_s:g}")
+            duration_s = read_field(Scene, "duration_s", {"duration_s": float(duration_s)}, where)
             check_replay_span(self.path, self.motion, duration_s)
             new = dataclasses.replace(new, duration_s=duration_s)
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-                raise SceneError(f"{self.path}: seed: expected a non-negative integer, got {seed!r}")
-            new = dataclasses.replace(new, seed=seed)
+            new = dataclasses.replace(new, seed=read_field(Scene, "seed", {"seed": seed}, where))
         return new
 
 

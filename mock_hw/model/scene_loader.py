@@ -6,14 +6,13 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from rigcore.config import Where, read_config, read_field, setting
+from rigcore.config import Where, like, read_config, read_field, setting
 from rigcore.constants import AXES
 from rigcore.errors import SceneError
 from rigcore.tomlfile import read_toml
 
 from .replay import read_replay_csv
 from .scene import (
-    MAX_DURATION_S,
     MIN_REVERSAL_PERIOD_S,
     ConstantMotion,
     DiscConfig,
@@ -38,8 +37,8 @@ _MOTIONS = {m.kind: m for m in (StaticMotion(), ConstantMotion(), SinesMotion(),
 class _SceneFile:
     """The top level of a scene file (docs/scenes.md); the tables are read once the rig is known."""
 
-    duration_s: float = setting(gt=0, le=MAX_DURATION_S)
-    seed: int = setting(0, ge=0)
+    duration_s: float = like(Scene, "duration_s")
+    seed: int = like(Scene, "seed", 0)
     description: str = ""
     rig: dict = setting(default_factory=dict)
     disc: dict = setting(default_factory=dict)
