@@ -45,7 +45,7 @@ def block_rows(odr_hz: float, max_rate_rad_s: float) -> int:
     return max(1, 1 << int(round(math.log2(max(per_turn / 16.0, 1.0)))))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _disc_pass(d, t, angle, accel, rate, radius, abs0, block, sat_level, h2, started, sf, si, part,
                out_sum, out_psi, out_phi, out_sat):
     """One disc's features and block sums over the new rows (accumulators in registers)."""
@@ -125,7 +125,7 @@ def _disc_pass(d, t, angle, accel, rate, radius, abs0, block, sat_level, h2, sta
     si[7 + d] = sat
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def accumulate(t, seq, angle, accel, rate, radius, abs0, block, sat_level, max_gap_s, odr_hz, h2, sf, si, part,
                out_sum, out_t, out_n, out_gap, out_gap_s, out_psi, out_phi, out_sat):
     """Fold new rows into blocks; returns the number of blocks completed (written to out_*).
@@ -311,7 +311,7 @@ class BlockHistory:
         self._lo, self._hi = 0, size
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _count(a, d, hi, x, strict):
     """Number of leading entries of a[0..hi-1, d] (non-decreasing) that are <= x (< x if strict)."""
     lo = 0
@@ -324,7 +324,7 @@ def _count(a, d, hi, x, strict):
     return lo
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _longest_gap_s(gap_s, bs, e):
     """Longest time step between consecutive rows of blocks bs..e (0 if none is a gap)."""
     g = gap_s[bs, 0]
@@ -333,7 +333,7 @@ def _longest_gap_s(gap_s, bs, e):
     return g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _windows(t, n, psi, phi, satc, brokenc, lostc, gap, gap_s, be, young_stream, turns, max_window_s, min_rate, tol,
              slack, max_lost_fraction, max_gap_rad, bs_out, flags_out, rate_out):
     nb = t.shape[0]

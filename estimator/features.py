@@ -10,7 +10,7 @@ from rigcore.batch import SampleBatch
 from .rowstep import STEP_OK, angle_step, step_kind
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _features(t, seq, angle, max_gap_s, state_f, state_i, phi, gapc):
     """Fill phi (3, n) and gapc (n,) for new rows, continuing from the carried state.
 

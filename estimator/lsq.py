@@ -150,7 +150,7 @@ def term_sources(design: "Design", harmonics_2w: bool) -> np.ndarray:
     return np.array(out, np.int64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def block_terms(base, count, t_mean, b_abs0, superblock, acc, anchor, tk, src, out, out_anchor):
     """Running sums over blocks of tau^k times each block's base sums (tau = the block's mean time
     from its superblock's anchor); they restart every `superblock` blocks. acc (3, T) and anchor
@@ -175,7 +175,7 @@ def block_terms(base, count, t_mean, b_abs0, superblock, acc, anchor, tk, src, o
                 out[j, d, k] = acc[d, k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _add_part(r, d, lo, hi, from_block_start, shift, tk, lower, part, out_row):
     """Add rows lo..hi (one block) of running sums r, moved by `shift` in time, to out_row."""
     n_t = tk.shape[0]
@@ -192,7 +192,7 @@ def _add_part(r, d, lo, hi, from_block_start, shift, tk, lower, part, out_row):
         out_row[k] += v
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def window_sums(r, anchors, abs0, block, s, e, tc, tk, lower, out):
     """out[m, d, :] = term sums over entries s[m, d]..e[m] of running sums r (restarting every
     `block` entries, entry 0 being number abs0), with tau measured from tc[m, d]."""
@@ -215,7 +215,7 @@ def window_sums(r, anchors, abs0, block, s, e, tc, tk, lower, out):
                 lo = hi + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def fit(sums, count, gcoef, gidx, rhs_idx, yy_idx, noise_var, n_base, gate_sigmas, coef, var, ok):
     """Solve the normal equations of every window.
 

@@ -39,7 +39,7 @@ HALF_PI = 0.5 * math.pi
 _RES = 7  # result columns: t, cos, sin, dc, dc variance, signed rate, span
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _emit(res, res_flag, res_n, d, vals, flag):
     k = res_n[d]
     for c in range(_RES):
@@ -48,7 +48,7 @@ def _emit(res, res_flag, res_n, d, vals, flag):
     res_n[d] = k + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
     """Emit the turn being built (complete when 4 visits, else flagged) and clear it."""
     nv = int(turn[d, 0])
@@ -104,7 +104,7 @@ def _close_turn(turn, d, flag, min_rate, tol, dc_tol, res, res_flag, res_n):
     turn[d, 0] = 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _visit_done(visit, turn, d, min_rate, tol, dc_tol, res, res_flag, res_n):
     """The disc left the sector of `visit`: add its nearest sample to the turn being built."""
     sector = int(visit[d, 0])
@@ -135,7 +135,7 @@ def _visit_done(visit, turn, d, min_rate, tol, dc_tol, res, res_flag, res_n):
         _close_turn(turn, d, np.uint32(0), min_rate, tol, dc_tol, res, res_flag, res_n)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol, max_turn_s, visit, turn,
           res, res_flag, res_n):
     """Run the per-disc quarter-angle state machine over new rows; completed turns go to res.
@@ -172,7 +172,7 @@ def _pick(t, angle, accel, phi, gapc, gap_prev, sat_level, min_rate, tol, dc_tol
                 visit[d, 5] = 1.0 if saturated(accel[i, d], sat_level) else 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _earliest(visit, turn):
     """Lower bound of the time of any turn result still to come: a result's time is the mean of
     its visits' sample times, none earlier than its turn's first visit or, before that, the
@@ -186,7 +186,7 @@ def _earliest(visit, turn):
     return low
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _stopped_rows(until, t_last, period, mt, absent, row_t, m):
     """Rows flagged DISC_STOPPED at the instants k * period that are at least a period after the
     previous row (mt[0]) and before `until` (and not after the latest sample t_last)."""
@@ -201,7 +201,7 @@ def _stopped_rows(until, t_last, period, mt, absent, row_t, m):
         m += 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _merge_queues(q, qf, qn, qpos, t_now, t_last, earliest, min_rate, max_turn_s, period, mt, last_t, last_f,
                   idx, absent, row_t):
     """Rows of turn results, one per disc at most, whose times are within half a turn of each

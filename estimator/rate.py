@@ -32,7 +32,7 @@ from .flags import CALIBRATING_BIT, UNCALIBRATED_BIT
 _SEG = 10
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _seg_add(seg, t, dc, w, v):
     if seg[0] == 0.0:
         seg[8] = t
@@ -49,7 +49,7 @@ def _seg_add(seg, t, dc, w, v):
     seg[7] += v
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _seg_means(seg):
     """(n, mean t, mean D, mean squared deviation of D from its straight line, mean w, mean var)."""
     n = seg[0]
@@ -62,7 +62,7 @@ def _seg_means(seg):
     return n, seg[8] + mt, seg[9] + md, max(resid, 0.0), seg[6] / n, seg[7] / n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _add_cal(cal_t, cal_b, cal_n, d, t, b):
     nf = cal_t.shape[1]
     k = cal_n[d] % nf
@@ -71,7 +71,7 @@ def _add_cal(cal_t, cal_b, cal_n, d, t, b):
     cal_n[d] += 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _slope(cal_t, cal_b, cal_n, d):
     """(mean t, mean b, slope) of the least-squares line through disc d's calibrations (slope 0 for one)."""
     nf = cal_t.shape[1]
@@ -93,13 +93,13 @@ def _slope(cal_t, cal_b, cal_n, d):
     return t0 + tm, bm, (sxy / sxx if sxx > 0.0 else 0.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bias_at(cal_t, cal_b, cal_n, d, t):
     tm, bm, slope = _slope(cal_t, cal_b, cal_n, d)
     return bm + slope * (t - tm)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _on_chord(ta, ba, tb, bb, tc, bc, tol):
     """Whether (tb, bb) lies within tol of the straight line from (ta, ba) to (tc, bc)."""
     if not (tc > ta):
@@ -107,7 +107,7 @@ def _on_chord(ta, ba, tb, bb, tc, bc, tol):
     return abs(bb - (ba + (bc - ba) * (tb - ta) / (tc - ta))) <= tol
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, k):
     """The bias model of disc d from the k calibrations (ts, bs) alone: the bias changed."""
     cal_n[d] = 0
@@ -117,7 +117,7 @@ def _restart(cal_t, cal_b, cal_n, trusted, pend_n, d, ts, bs, k):
     pend_n[d] = 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _accept(cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, d, t, b, reject):
     """Add a reversal calibration (t, b) of disc d to its bias model, or keep it pending.
 
@@ -170,7 +170,7 @@ def _accept(cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, d, t, b, rejec
     pend_n[d] += 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _reversal_rate(pre, post, radius, floor):
     """(t, O, usable) of a reversal from the DC levels either side; O does not depend on the bias."""
     n1, t1, d1, msd1, w1, v1 = _seg_means(pre)
@@ -180,7 +180,7 @@ def _reversal_rate(pre, post, radius, floor):
     return 0.5 * (t1 + t2), o, usable
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _reversal_bias(pre, post, radius, o, cross):
     """The bias that makes both sides' DC levels consistent with rate o and cross-axis term `cross`."""
     _, _, d1, _, w1, _ = _seg_means(pre)
@@ -188,7 +188,7 @@ def _reversal_bias(pre, post, radius, o, cross):
     return 0.5 * (d1 + radius * (w1 + o) ** 2 + d2 + radius * (w2 + o) ** 2) + cross
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _rate_kernel(t, dc, w, ok, dcvar, radius, cal_s, use_rev, avg_s, max_gap_s, floor, reject,
                  sf, cal, cal_t, cal_b, cal_n, pend_t, pend_b, pend_n, trusted, rev_t, rev_o, pol, ring, ring_n, pre,
                  post, post_on, last_om, omega, reason):

@@ -12,7 +12,7 @@ STEP_OK, STEP_LOST, STEP_BROKEN = 0, 1, 2
 """`step_kind`: consecutive rows; rows lost between them; the data cannot be trusted across it."""
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def angle_step(theta: float, theta_prev: float) -> float:
     """Signed angle turned from theta_prev to theta, rad, in [-pi, pi] (a disc turns less than
     half a turn between rows)."""
@@ -24,7 +24,7 @@ def angle_step(theta: float, theta_prev: float) -> float:
     return d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def step_kind(seq_step: int, dt_s: float, max_gap_s: float) -> int:
     """STEP_BROKEN when the sequence number or the time does not increase, STEP_LOST when the
     sequence skips rows or the time step is beyond max_gap_s, else STEP_OK."""
@@ -35,7 +35,7 @@ def step_kind(seq_step: int, dt_s: float, max_gap_s: float) -> int:
     return STEP_OK
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def saturated(reading: float, level: float) -> bool:
     """A reading at or beyond the saturation level (either sign)."""
     return abs(reading) >= level

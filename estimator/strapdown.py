@@ -30,7 +30,7 @@ class StrapdownParams:
         None, "time step counted as a gap (none: 2.5 sample periods, or 0.5 s for quarter-turn sampling)", gt=0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bins(t, y, seq, rate_hz, sat_level, gap_s, st, flag, acc, out_t, out_y, out_flag):
     """Average rows per interval [k, k+1) / rate_hz; st = [bin, started, t_prev, seq_prev], flag (1,),
     acc = [n, sum t, sum y x3]. Returns the number of closed intervals written."""

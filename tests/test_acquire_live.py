@@ -89,7 +89,14 @@ def test_reversals_flip_the_discs_and_give_the_rate_from_dc(tmp_path, capsys):
         est = log.estimates("kalman")
     ok = np.all(np.isfinite(est["omega"]), axis=1) & (est["valid"] == 1)
     assert ok.sum() > 100  # rate from DC once a reversal calibrated each disc's bias
-    assert est["t"][ok][0] > commands[1]["t_s"] - 0.1  # the fixed-lag estimate sees lag_s (0.05 s) ahead
+    # Known soon after the first reversal has calibrated each disc's bias; it may be known before,
+    # from the 2 theta terms alone, when the discs ran long before it (a loaded host starts the
+    # reversal clock late): then it must be right already.
+    reversal_s = commands[1]["t_s"]
+    assert est["t"][ok][0] < reversal_s + 0.5
+    early = ok & (est["t"] < reversal_s)
+    if early.sum() > 10:
+        np.testing.assert_allclose(np.median(est["omega"][early], axis=0), OMEGA_RAD_S, atol=0.03)
     np.testing.assert_allclose(np.median(est["omega"][ok], axis=0), OMEGA_RAD_S, atol=0.01)
 
 
