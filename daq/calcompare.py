@@ -23,7 +23,7 @@ from estimator.calibration import (
     Sweep,
     apply_calibration,
     calibrated_rig_info,
-    default_speeds,
+    default_disc_rates,
     fit_calibration,
     schedule,
 )
@@ -76,7 +76,7 @@ def calibrate_simulated(scene: Scene, dwell_s: float, *, seed: int, speeds=None,
     """Sweep the scene's rig at rest in `attitude_deg` (given to the fit) and fit it."""
     rig = SimulatorRig(Simulator(calibration_scene(scene, seed, attitude_deg), unbounded=True))
     info = rig.identify()
-    batch = record_sweep(rig, schedule(speeds or default_speeds(info, gravity_m_s2)), dwell_s)
+    batch = record_sweep(rig, schedule(speeds or default_disc_rates(info, gravity_m_s2)), dwell_s)
     return fit_calibration([Sweep(batch, attitude_deg)], info, gravity_m_s2, limits)
 
 

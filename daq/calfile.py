@@ -53,6 +53,10 @@ class _CalibrationFile:
     fit: FitSummary = setting()
 
 
+FORMER_FIT_KEY = "speeds_rad_s"
+"""What files written before the rename call [fit] disc_rates_rad_s: still read, never written."""
+
+
 class CalibrationFileError(UserError):
     """A calibration file that cannot be read or is not valid; the message names file and key."""
 
@@ -88,6 +92,9 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
 def calibration_from_dict(data: dict, file: str) -> Calibration:
     """Validate parsed file content (or the log attribute's JSON) into a Calibration: every key
     given, typed and within its bound (`DiscCalibration`, `FitSummary`)."""
+    fit = data.get("fit")
+    if isinstance(fit, dict) and FORMER_FIT_KEY in fit and "disc_rates_rad_s" not in fit:
+        data = {**data, "fit": {("disc_rates_rad_s" if k == FORMER_FIT_KEY else k): v for k, v in fit.items()}}
     f = read_config(_CalibrationFile, data, Where(file, error=CalibrationFileError), require_all=True)
     return Calibration(serial_number=f.serial_number, created_utc=f.created_utc, discs=(f.disc.x, f.disc.y, f.disc.z),
                        fit=f.fit, nominal_radius_m=f.nominal_radius_m, format_version=f.format_version,

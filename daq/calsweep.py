@@ -19,7 +19,7 @@ SETTLE_TIMEOUT_S = 30.0
 """Device time a disc may take to reach a commanded rate."""
 
 
-def record_sweep(rig, rates_rad_s: list[float], dwell_s: float, *,
+def record_sweep(rig, disc_rates_rad_s: list[float], dwell_s: float, *,
                  on_batch: Callable[[SampleBatch], None] = lambda b: None,
                  on_command: Callable[[float, tuple[float, float, float]], None] = lambda t, r: None,
                  on_step: Callable[[int, int, float], None] = lambda i, n, rate: None,
@@ -30,21 +30,21 @@ def record_sweep(rig, rates_rad_s: list[float], dwell_s: float, *,
     rate)` the start of each of the n steps (progress)."""
     kept: list[SampleBatch] = []
     last_t = float("nan")
-    first = (rates_rad_s[0],) * 3
-    rig.set_speeds(first)
+    first = (disc_rates_rad_s[0],) * 3
+    rig.set_disc_rates(first)
     on_command(last_t, first)
     rig.start_stream()
     stream = rig.batches()
     try:
-        for i, rate in enumerate(rates_rad_s):
-            on_step(i, len(rates_rad_s), rate)
+        for i, rate in enumerate(disc_rates_rad_s):
+            on_step(i, len(disc_rates_rad_s), rate)
             target = (rate,) * 3
             if i:
-                rig.set_speeds(target)
+                rig.set_disc_rates(target)
                 on_command(last_t, target)
             last_t = _hold(stream, np.array(target), dwell_s, settle_timeout_s, kept, on_batch)
     finally:
-        rig.set_speeds((0.0, 0.0, 0.0))
+        rig.set_disc_rates((0.0, 0.0, 0.0))
         on_command(last_t, (0.0, 0.0, 0.0))
         rig.stop_stream()
     return SampleBatch.concat(kept)
@@ -84,8 +84,8 @@ class SimulatorRig:
     def identify(self) -> RigInfo:
         return self.sim.rig_info()
 
-    def set_speeds(self, rates_rad_s) -> None:
-        self.sim.set_target_rates(rates_rad_s)
+    def set_disc_rates(self, disc_rates_rad_s) -> None:
+        self.sim.set_target_rates(disc_rates_rad_s)
 
     def start_stream(self) -> None:
         """Nothing to start: rows are made as they are asked for."""

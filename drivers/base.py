@@ -213,12 +213,12 @@ class Rig(ABC):
         self._start_heartbeat()
         return info
 
-    def set_speeds(self, rates_rad_s) -> None:
+    def set_disc_rates(self, disc_rates_rad_s) -> None:
         """Target signed spin rate of each disc (X, Y, Z), rad/s. A rate beyond the rig's
         `max_rate_rad_s` raises RigRefused before anything is sent."""
-        rates = tuple(float(r) for r in rates_rad_s)
+        rates = tuple(float(r) for r in disc_rates_rad_s)
         if len(rates) != 3:
-            raise RigRefused(f"set_speeds needs 3 rates (discs X, Y, Z), got {len(rates)}")
+            raise RigRefused(f"set_disc_rates needs 3 rates (discs X, Y, Z), got {len(rates)}")
         info = self.info or self.identify()
         for axis, r in zip("XYZ", rates):
             if not math.isfinite(r) or abs(r) > info.max_rate_rad_s:

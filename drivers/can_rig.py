@@ -86,12 +86,12 @@ class CanRig(Rig):
                 f"data_bitrate=5000000; docs/protocol.md, \"CAN FD on real adapters\")")
         self._decoder.batch_rows = max(1, min(1024, math.ceil(info.odr_hz / 100)))
 
-    def set_speeds(self, rates_rad_s) -> None:
-        """As `Rig.set_speeds`, also refusing rates the CAN mapping cannot carry (+-327.67 rad/s)."""
-        rates = tuple(float(r) for r in rates_rad_s)
+    def set_disc_rates(self, disc_rates_rad_s) -> None:
+        """As `Rig.set_disc_rates`, also refusing rates the CAN mapping cannot carry (+-327.67 rad/s)."""
+        rates = tuple(float(r) for r in disc_rates_rad_s)
         if any(abs(r) > RATE_MAX_RAD_S for r in rates if math.isfinite(r)):
             raise RigRefused(f"{self.name}: CAN carries at most +-{RATE_MAX_RAD_S} rad/s per disc")
-        super().set_speeds(rates)
+        super().set_disc_rates(rates)
 
     def _send(self, msg: Message, seq: int) -> None:
         try:

@@ -204,7 +204,7 @@ def _final_state(s: dict) -> str:
     not; and a latched fault. (The state SPINNING_UP means only "not at the target yet".)"""
     turning = max(abs(r) for r in s["measured_rad_s"])
     if not s["discs_stopped"]:
-        text = f"discs spinning (targets {', '.join(f'{r:g}' for r in s['targets_rad_s'])} rad/s)"
+        text = f"discs spinning (targets {', '.join(f'{r:g}' for r in s['target_rates_rad_s'])} rad/s)"
     elif turning > 0:
         text = f"discs stopped (commanded to 0 rad/s; still turning down from {turning:.1f} rad/s)"
     else:

@@ -157,7 +157,7 @@ class Emulator:
     def _motion_state(self) -> dict:
         """What the host left running, before the emulator's own safe stop."""
         fw = self.firmware
-        return {"targets_rad_s": [float(r) for r in fw.targets_rad_s], "streaming": fw.streaming}
+        return {"target_rates_rad_s": [float(r) for r in fw.target_rates_rad_s], "streaming": fw.streaming}
 
     def _timeout(self, now: float, link: Link, next_status: float) -> float:
         fw = self.firmware
@@ -300,7 +300,7 @@ class Emulator:
             "state": fw.state.name,
             "fault_flags": int(fw.fault_flags),
             "reason": fw.reason,
-            "targets_rad_s": [float(r) for r in fw.targets_rad_s],
+            "target_rates_rad_s": [float(r) for r in fw.target_rates_rad_s],
             "measured_rad_s": [float(r) for r in fw.measured_rad_s],
             "discs_stopped": fw.discs_stopped,
             "model_t_s": self._model_t_s,
@@ -315,8 +315,8 @@ class Emulator:
 
 
 def _fields(msg) -> dict:
-    if hasattr(msg, "rates_rad_s"):
-        return {"rates_rad_s": [float(r) for r in msg.rates_rad_s]}
+    if hasattr(msg, "disc_rates_rad_s"):
+        return {"disc_rates_rad_s": [float(r) for r in msg.disc_rates_rad_s]}
     if hasattr(msg, "protocol_version"):
         return {"protocol_version": msg.protocol_version}
     return {}

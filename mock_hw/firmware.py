@@ -62,11 +62,11 @@ class Firmware:
     firmware knows which row of the Simulator's output is next (`sample_index`) and numbers
     rows from the current boot."""
 
-    def __init__(self, info: RigInfo, set_target_rates, initial_targets_rad_s, initial_rates_rad_s) -> None:
+    def __init__(self, info: RigInfo, set_target_rates, initial_target_rates_rad_s, initial_disc_rates_rad_s) -> None:
         self.info = info
         self._set_target_rates = set_target_rates
-        self.targets_rad_s = np.array(initial_targets_rad_s, dtype=np.float64)
-        self.measured_rad_s = np.array(initial_rates_rad_s, dtype=np.float64)
+        self.target_rates_rad_s = np.array(initial_target_rates_rad_s, dtype=np.float64)
+        self.measured_rad_s = np.array(initial_disc_rates_rad_s, dtype=np.float64)
         self.streaming = False
         self.fault_flags = 0
         self.reason = ""
@@ -84,16 +84,16 @@ class Firmware:
             return State.FAULT
         if self.streaming:
             return State.STREAMING
-        target = np.abs(self.targets_rad_s)  # magnitudes: a spin-reversal scene flips the sign itself
+        target = np.abs(self.target_rates_rad_s)  # magnitudes: a spin-reversal scene flips the sign itself
         tol = np.maximum(AT_SPEED_TOLERANCE * target, AT_SPEED_MIN_RAD_S)
         if np.any(np.abs(np.abs(self.measured_rad_s) - target) > tol):
             return State.SPINNING_UP
-        return State.IDLE if not np.any(self.targets_rad_s) else State.AT_SPEED
+        return State.IDLE if not np.any(self.target_rates_rad_s) else State.AT_SPEED
 
     @property
     def discs_stopped(self) -> bool:
         """All discs commanded to rate 0."""
-        return not np.any(self.targets_rad_s)
+        return not np.any(self.target_rates_rad_s)
 
     def status(self) -> Status:
         rates = tuple(float(r) for r in self.measured_rad_s)
@@ -124,7 +124,7 @@ class Firmware:
         if isinstance(msg, Heartbeat):
             return [self.sent(self.status())]
         if isinstance(msg, SetSpeed):
-            return [self._set_speed(seq, msg.rates_rad_s)]
+            return [self._set_disc_rates(seq, msg.disc_rates_rad_s)]
         if isinstance(msg, StartStream):
             if self.state == State.FAULT:
                 return [Nak(seq, MsgType.START_STREAM, ErrorCode.WRONG_STATE,
@@ -136,7 +136,7 @@ class Firmware:
             return [Ack(seq, MsgType.STOP_STREAM)]
         return [Nak(seq, msg.TYPE, ErrorCode.UNKNOWN_TYPE, f"{msg.TYPE.name} is not a command")]
 
-    def _set_speed(self, seq: int, rates) -> Message:
+    def _set_disc_rates(self, seq: int, rates) -> Message:
         limit = self.info.max_rate_rad_s
         if not all(math.isfinite(r) and abs(r) <= limit for r in rates):
             return Nak(seq, MsgType.SET_SPEED, ErrorCode.SPEED_OUT_OF_RANGE,
@@ -155,8 +155,8 @@ class Firmware:
         return Nak(seq, msg_type, ErrorCode.BAD_PAYLOAD, "malformed payload")
 
     def _command_rates(self, rates) -> None:
-        self.targets_rad_s = np.array(rates, dtype=np.float64)
-        self._set_target_rates(self.targets_rad_s.copy())
+        self.target_rates_rad_s = np.array(rates, dtype=np.float64)
+        self._set_target_rates(self.target_rates_rad_s.copy())
 
     # --- safety -------------------------------------------------------------------------------
     @property

@@ -98,7 +98,7 @@ class AcquireProcess:
             self.proc.wait()
 
 
-def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by: str = "seq",
+def assert_rows_match_simulator(log: LogReader, scene: Path, disc_rates_rad_s, *, by: str = "seq",
                                 counts: float = 0.5) -> int:
     """Every row is the Simulator's row of the same model index (same scene and seed, rates
     commanded at model time 0), to `counts` of the wire's quantisation; returns the number of
@@ -114,7 +114,7 @@ def assert_rows_match_simulator(log: LogReader, scene: Path, rates_rad_s, *, by:
     else:
         mine = np.ones(n, dtype=bool)
         idx = np.rint(t * log.rig_info.odr_hz).astype(np.int64)
-    ref, info = reference_rows(scene, int(idx.max()) + 1 if len(idx) else 0, rates_rad_s)
+    ref, info = reference_rows(scene, int(idx.max()) + 1 if len(idx) else 0, disc_rates_rad_s)
     t, accel, angle = t[mine], log.column("samples/accel", 0, n)[mine], log.column("samples/angle", 0, n)[mine]
     lsb = info.accel_lsb_m_s2
     assert np.max(np.abs(t - ref.t_s[idx])) <= 0.5e-6

@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from daq.calsweep import SimulatorRig, record_sweep
-from estimator.calibration import Sweep, default_speeds, schedule
+from estimator.calibration import Sweep, default_disc_rates, schedule
 from mock_hw.model import Simulator
 from mock_hw.model.scene_loader import scene_from_dict
 
@@ -45,7 +45,7 @@ def simulated_sweep(table: dict, *, speeds=None, dwell_s: float = 1.0, attitude_
     sc = scene(table)
     rig = SimulatorRig(Simulator(sc, unbounded=True))
     info = rig.identify()
-    batch = record_sweep(rig, schedule(speeds or default_speeds(info)), dwell_s)
+    batch = record_sweep(rig, schedule(speeds or default_disc_rates(info)), dwell_s)
     if attitude_deg == "given":
         attitude_deg = (sc.motion.roll_deg, sc.motion.pitch_deg)
     return sc, info, Sweep(batch, attitude_deg)

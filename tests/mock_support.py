@@ -54,13 +54,13 @@ def write_scene(path: Path, table: dict | None = None, faults: dict | None = Non
     return path
 
 
-def reference_rows(scene_path: Path, n_rows: int, rates_rad_s=None):
+def reference_rows(scene_path: Path, n_rows: int, disc_rates_rad_s=None):
     """Row i of the Simulator's output for the scene (after `set_target_rates(rates)` at model
     time 0 if given; run past the scene's duration as `rig mock` does): what the emulator must
     stream."""
     sim = Simulator(load_scene(scene_path), unbounded=True)
-    if rates_rad_s is not None:
-        sim.set_target_rates(rates_rad_s)
+    if disc_rates_rad_s is not None:
+        sim.set_target_rates(disc_rates_rad_s)
     return sim.next_block(n_rows).samples, sim.rig_info()
 
 
@@ -212,8 +212,8 @@ def host_stopped_discs(summary: dict) -> bool:
     was off then, and the emulator ends with the discs commanded to stop."""
     commands = [e for e in summary["events"] if e["what"] == "command" and e["detail"]["type"] == "SetSpeed"]
     ends = [e for e in summary["events"] if e["what"] in ("link closed", "stop requested")]
-    return (summary["discs_stopped"] and bool(commands) and not any(commands[-1]["detail"]["rates_rad_s"])
-            and bool(ends) and not any(ends[0]["detail"]["targets_rad_s"]) and not ends[0]["detail"]["streaming"])
+    return (summary["discs_stopped"] and bool(commands) and not any(commands[-1]["detail"]["disc_rates_rad_s"])
+            and bool(ends) and not any(ends[0]["detail"]["target_rates_rad_s"]) and not ends[0]["detail"]["streaming"])
 
 
 @contextmanager

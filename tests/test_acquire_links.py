@@ -56,7 +56,7 @@ def _check_session_log(log: LogReader, scene, given: dict) -> None:
     ev = [e for e in log.events() if e["kind"] != "estimator"]
     k = [e["kind"] for e in ev]
     assert k[:2] == ["speed_command", "stream_start"] and k[-2:] == ["speed_command", "stop"]
-    assert ev[0]["rates_rad_s"] == list(RATES) and ev[-2]["rates_rad_s"] == [0, 0, 0]
+    assert ev[0]["disc_rates_rad_s"] == list(RATES) and ev[-2]["disc_rates_rad_s"] == [0, 0, 0]
     assert k.count("at_speed") == 1 and "stream_stop" in k
     at = ev[k.index("at_speed")]
     # the first row with every disc within 2 % (at least 1 rad/s) of its command

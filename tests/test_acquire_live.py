@@ -78,10 +78,10 @@ def test_reversals_flip_the_discs_and_give_the_rate_from_dc(tmp_path, capsys):
     with LogReader(out) as log:
         commands = [e for e in log.events() if e["kind"] == "speed_command"]
         assert [c["reason"] for c in commands] == ["start", "reversal", "reversal", "reversal", "stop"]
-        start = np.array(commands[0]["rates_rad_s"])
-        np.testing.assert_array_equal(commands[1]["rates_rad_s"], -start)
-        np.testing.assert_array_equal(commands[2]["rates_rad_s"], start)
-        np.testing.assert_array_equal(commands[3]["rates_rad_s"], -start)
+        start = np.array(commands[0]["disc_rates_rad_s"])
+        np.testing.assert_array_equal(commands[1]["disc_rates_rad_s"], -start)
+        np.testing.assert_array_equal(commands[2]["disc_rates_rad_s"], start)
+        np.testing.assert_array_equal(commands[3]["disc_rates_rad_s"], -start)
         rate = log.column("samples/disc_rate")
         at = np.flatnonzero(np.all(np.abs(rate - start) <= 2, axis=1))[0]
         flips = np.sum(np.diff(np.signbit(rate[at:]).astype(int), axis=0) != 0, axis=0)

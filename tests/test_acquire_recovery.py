@@ -47,7 +47,7 @@ class FakeRig:
         self.last_status = Status(State.IDLE, 0, (0.0, 0.0, 0.0), "")
         return self.info
 
-    def set_speeds(self, rates) -> None:
+    def set_disc_rates(self, rates) -> None:
         if self.plan == "refuse_once" and self.identified == 1:
             self._watchdog()
             raise RigRefused("rig refused SET_SPEED: in FAULT (watchdog): send HELLO first")
@@ -114,7 +114,7 @@ def _run(tmp_path, monkeypatch, rigs: list, **settings):
     monkeypatch.setattr(runner, "open_rig", fake_open)
     monkeypatch.setattr(runner, "RECONNECT_FIRST_DELAY_S", 0.01)
     out = tmp_path / "run.h5"
-    s = SessionSettings(link="fake", speeds_rad_s=SPEEDS, duration_s=settings.pop("duration_s", 1.0),
+    s = SessionSettings(link="fake", disc_rates_rad_s=SPEEDS, duration_s=settings.pop("duration_s", 1.0),
                         output=out, **settings)
     outcome = Session(s, display=StatusDisplay(s.duration_s, "off"), stop=StopRequest()).run()
     return outcome, out, opened

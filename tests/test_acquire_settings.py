@@ -36,7 +36,7 @@ FULL = {"port": "socket://localhost:5000", "speeds": [100.0, -90.0, 95.5], "dura
 def test_every_option_can_come_from_a_session_file(tmp_path):
     assert {o.key for o in OPTIONS} - set(FULL) == {"can", "bitrate", "speed", "can_log"}  # the other forms
     s = load_settings(_parse(["--config", str(_file(tmp_path, FULL))]))
-    assert s.link == "socket://localhost:5000" and s.speeds_rad_s == (100.0, -90.0, 95.5)
+    assert s.link == "socket://localhost:5000" and s.disc_rates_rad_s == (100.0, -90.0, 95.5)
     assert s.duration_s == 12.5 and str(s.output) == "run.h5" and s.methods == ("quarter-turn", "kalman")
     assert s.estimator_params == {"window_turns": "4"} and s.overwrite and s.reversal_period_s == 3.0
     assert s.tolerance == 0.05 and s.spin_up_timeout_s == 9.0 and s.reconnect_s == 20.0 and s.progress
@@ -46,7 +46,7 @@ def test_every_option_can_come_from_a_session_file(tmp_path):
         "can": "slcan:/dev/ttyACM0", "bitrate": 500000, "speed": -50, "duration": 1, "output": "x.h5",
         "can_log": "frames.blf"}))]))
     assert can.link == "can:slcan:/dev/ttyACM0" and can.bitrate == 500000 and can.is_can
-    assert can.speeds_rad_s == (-50.0,) * 3 and str(can.can_log) == "frames.blf"
+    assert can.disc_rates_rad_s == (-50.0,) * 3 and str(can.can_log) == "frames.blf"
 
 
 def test_command_line_overrides_the_file(tmp_path):
@@ -54,7 +54,7 @@ def test_command_line_overrides_the_file(tmp_path):
     s = load_settings(_parse(["--config", str(path), "--can", "virtual:x", "--speed", "20", "--duration", "3",
                               "--no-overwrite", "--param", "window_turns=8", "--param", "rate_hz=5"]))
     assert s.link == "can:virtual:x"  # the file's --port is replaced, not an error
-    assert s.speeds_rad_s == (20.0, 20.0, 20.0) and s.duration_s == 3.0 and not s.overwrite
+    assert s.disc_rates_rad_s == (20.0, 20.0, 20.0) and s.duration_s == 3.0 and not s.overwrite
     assert s.estimator_params == {"window_turns": "8", "rate_hz": "5"}
     assert "port" not in s.session and "speeds" not in s.session
     assert s.session["can"] == "virtual:x" and s.session["speed"] == 20.0 and s.session["reversal_period"] == 3.0

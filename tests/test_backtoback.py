@@ -64,7 +64,7 @@ def test_identify_stream_every_sample_stop(link, scene_path):
     with open_rig(spec) as rig:
         info = reference_rows(scene_path, 0)[1]
         assert rig.identify() == dataclasses.replace(info, extra={**info.extra, **extra})
-        rig.set_speeds(RATES_RAD_S)
+        rig.set_disc_rates(RATES_RAD_S)
         rig.start_stream()
         first = _collect(rig, n1)
         rig.stop_stream()

@@ -48,7 +48,7 @@ def test_fit_recovers_the_true_values_within_the_targets_and_3_sigma():
     assert result.reliable, result.problems
     check_against_truth(result.discs, sc)
     assert result.summary.attitude_known and result.summary.poses == 1
-    assert len(result.summary.speeds_rad_s) == 10 and result.summary.dwells == 10
+    assert len(result.summary.disc_rates_rad_s) == 10 and result.summary.dwells == 10
 
 
 def test_two_poses_of_unknown_attitude_give_everything():

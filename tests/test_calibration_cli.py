@@ -86,7 +86,7 @@ def test_the_recorded_sweep_gives_the_same_calibration(calibrated, tmp_path):
         session = log.attr("session")
         assert session["kind"] == "calibration-sweep" and session["attitude_deg"] == list(DIAGONAL_DEG)
         commands = [e for e in log.events() if e["kind"] == "speed_command"]
-        assert [e["rates_rad_s"][0] for e in commands] == session["speeds_rad_s"] + [0.0]
+        assert [e["disc_rates_rad_s"][0] for e in commands] == session["disc_rates_rad_s"] + [0.0]
     again = tmp_path / "again.toml"
     p = rig("calibrate", "--from-log", log_path, "-o", again)  # the attitude recorded with the sweep
     assert p.returncode == 0, p.stderr
@@ -151,6 +151,16 @@ def test_calibration_file_round_trip(calibrated, tmp_path):
     assert read_calibration(path) == cal
     with pytest.raises(Exception, match="file exists"):
         write_calibration(path, cal)
+
+
+def test_a_file_written_before_the_rename_of_its_dwell_rates_still_reads(calibrated, tmp_path):
+    """[fit] speeds_rad_s, the former name of disc_rates_rad_s, reads as the same calibration."""
+    cal = read_calibration(calibrated[1])
+    data = to_toml_dict(cal)
+    data["fit"] = {("speeds_rad_s" if k == "disc_rates_rad_s" else k): v for k, v in data["fit"].items()}
+    old = tmp_path / "old.toml"
+    old.write_text(tomli_w.dumps(data))
+    assert "speeds_rad_s" in old.read_text() and read_calibration(old) == cal
 
 
 @pytest.mark.parametrize("edit, needle", [

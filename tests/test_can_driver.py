@@ -47,7 +47,7 @@ def test_session_over_virtual_can():
     with CanPeer(script, ch) as peer:
         with can_rig(ch) as rig:
             assert rig.identify() == RIG
-            rig.set_speeds((100.0, -100.0, 50.0))
+            rig.set_disc_rates((100.0, -100.0, 50.0))
             rig.start_stream()
             got = []
             for b in rig.batches(idle_timeout_s=5.0):
@@ -148,7 +148,7 @@ def test_speed_beyond_limit_refused_before_sending():
         with can_rig(ch) as rig:
             rig.identify()
             with pytest.raises(RigRefused, match="limit of 120.0 rad/s"):
-                rig.set_speeds((0.0, 121.0, 0.0))
+                rig.set_disc_rates((0.0, 121.0, 0.0))
         peer.check()
 
 

@@ -67,7 +67,7 @@ def test_session_identify_spin_stream_stop_close():
     with PtyPeer(script) as peer:
         with serial_rig(peer) as rig:
             assert rig.identify() == RIG
-            rig.set_speeds((100.0, -50.0, 25.0))
+            rig.set_disc_rates((100.0, -50.0, 25.0))
             rig.start_stream()
             got = collect(rig, 20)
             rig.stop_stream()
@@ -94,7 +94,7 @@ def test_nak_raises_rig_refused_with_the_meaning():
         with serial_rig(peer) as rig:
             rig.identify()
             with pytest.raises(RigRefused, match="not allowed in the rig's current state: fault latched"):
-                rig.set_speeds((10.0, 0.0, 0.0))
+                rig.set_disc_rates((10.0, 0.0, 0.0))
         peer.check()
 
 
@@ -105,9 +105,9 @@ def test_speed_beyond_limit_refused_before_anything_is_sent():
             rig.identify()
             for bad in ((150.01, 0.0, 0.0), (0.0, -151.0, 0.0), (0.0, 0.0, math.nan)):
                 with pytest.raises(RigRefused, match="limit of 150.0 rad/s"):
-                    rig.set_speeds(bad)
+                    rig.set_disc_rates(bad)
             with pytest.raises(RigRefused, match="3 rates"):
-                rig.set_speeds((1.0, 2.0))
+                rig.set_disc_rates((1.0, 2.0))
         peer.check()  # nothing but HELLO and close's commands reached the rig
 
 

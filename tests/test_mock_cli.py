@@ -86,7 +86,7 @@ def test_signal_stops_discs_closes_pty_and_exits_0(scene_path, tmp_path, sig):
     c.close()
     s = json.loads(mock.log.read_text())
     stop = next(e for e in s["events"] if e["what"] == "stop requested")
-    assert stop["detail"]["targets_rad_s"] == [30.0, 40.0, 50.0] and stop["detail"]["streaming"]
+    assert stop["detail"]["target_rates_rad_s"] == [30.0, 40.0, 50.0] and stop["detail"]["streaming"]
     assert s["discs_stopped"] and s["state"] != "STREAMING"
     last = err.strip().splitlines()[-1]
     # the discs were commanded to 0 and turn down under the spin-up time constant: said as such

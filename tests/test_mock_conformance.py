@@ -173,7 +173,7 @@ def test_speed_beyond_the_limit_sent_raw_is_naked(bench):
     c.send(SetSpeed((0.0, 0.0, 0.0)))
     c.next(is_reply)
     c.close()
-    commanded = [e["detail"]["rates_rad_s"] for e in bench.summary()["events"]
+    commanded = [e["detail"]["disc_rates_rad_s"] for e in bench.summary()["events"]
                  if e["what"] == "command" and e["detail"]["type"] == "SetSpeed"]
     assert commanded == [[0.0, max_rate + 10.0, 0.0], [0.0, max_rate, 0.0], [0.0, 0.0, 0.0]]
 
@@ -223,6 +223,6 @@ def test_host_loss_stops_discs_and_a_new_client_starts_afresh(bench):
     c2.close()
     s = bench.summary()
     lost = next(e for e in s["events"] if e["what"] == "link closed")
-    assert lost["detail"] == {**lost["detail"], "targets_rad_s": [50.0, 50.0, 50.0], "streaming": True}
+    assert lost["detail"] == {**lost["detail"], "target_rates_rad_s": [50.0, 50.0, 50.0], "streaming": True}
     assert [e["what"] for e in s["events"]].count("link up") == 2
     assert s["discs_stopped"] and not any(e["what"] == "watchdog" for e in s["events"])

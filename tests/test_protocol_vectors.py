@@ -31,7 +31,7 @@ def message_from_fields(msg_type: int, fields: dict):
         ack = f.pop("ack_seq")
         return cls(ack, RigInfo.from_dict(f))
     if msg_type in (MsgType.SET_SPEED,):
-        return cls(tuple(fields["rates_rad_s"]))
+        return cls(tuple(fields["disc_rates_rad_s"]))
     if msg_type == MsgType.STATUS:
         return cls(fields["state"], fields["fault_flags"], tuple(fields["disc_rate_rad_s"]), fields.get("reason", ""))
     return cls(**fields)

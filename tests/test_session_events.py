@@ -39,7 +39,7 @@ def test_each_driver_event_is_logged_once_with_its_details(tmp_path):
     ]
     out = tmp_path / "run.h5"
     with PtyPeer(script) as peer:
-        s = SessionSettings(link=peer.path, speeds_rad_s=SPEEDS, duration_s=10.0, output=out)
+        s = SessionSettings(link=peer.path, disc_rates_rad_s=SPEEDS, duration_s=10.0, output=out)
         outcome = Session(s, display=StatusDisplay(s.duration_s, "off"), stop=StopRequest()).run()
         peer.check()
     assert (outcome.status, outcome.exit_code) == ("rig_fault", 1)
@@ -78,7 +78,7 @@ def test_a_fault_latched_from_before_the_link_is_logged_and_the_session_complete
     ]
     out = tmp_path / "run.h5"
     with PtyPeer(script) as peer:
-        s = SessionSettings(link=peer.path, speeds_rad_s=SPEEDS, duration_s=5e-3, output=out)
+        s = SessionSettings(link=peer.path, disc_rates_rad_s=SPEEDS, duration_s=5e-3, output=out)
         outcome = Session(s, display=StatusDisplay(s.duration_s, "off"), stop=StopRequest()).run()
         peer.check()
     assert (outcome.status, outcome.exit_code, outcome.samples, outcome.gaps) == ("completed", 0, 40, 0)

@@ -38,7 +38,7 @@ def machine() -> str:
 def fit_table(name, sc, fit) -> list[str]:
     out = [f"Calibration of the `{name}` rig (sweep at rest, roll {CALIBRATION_ATTITUDE_DEG[0]:g} deg, pitch "
            f"{CALIBRATION_ATTITUDE_DEG[1]:g} deg given; {fit.summary.dwells} dwells at "
-           f"{', '.join(f'{v:g}' for v in fit.summary.speeds_rad_s if v > 0)} rad/s both ways, "
+           f"{', '.join(f'{v:g}' for v in fit.summary.disc_rates_rad_s if v > 0)} rad/s both ways, "
            f"{fit.summary.samples} samples): fitted minus true, and the reported 1-sigma"
            + (" (the sensors drift: the true bias is taken at the middle of the sweep, where the fit refers it)."
               if any(x.drift_m_s3 for x in sc.sensors) else "."),

@@ -19,7 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = 0
     with open_rig(args.url) as rig:
         rig.identify()
-        rig.set_speeds((100.0, 100.0, 100.0))
+        rig.set_disc_rates((100.0, 100.0, 100.0))
         rig.start_stream()
         c0, t0, first = time.process_time(), time.monotonic(), None
         for b in rig.batches():

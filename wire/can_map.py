@@ -128,9 +128,9 @@ def encode_can(msg: Message, seq: int, fd: bool = False) -> list[tuple[int, byte
             for i in range(n)
         ]
     if isinstance(msg, SetSpeed):
-        if max(abs(r) for r in msg.rates_rad_s) > RATE_MAX_RAD_S:
+        if max(abs(r) for r in msg.disc_rates_rad_s) > RATE_MAX_RAD_S:
             raise ValueError(f"SET_SPEED on CAN carries at most +-{RATE_MAX_RAD_S} rad/s")
-        sig = {"seq": seq, **{f"rate_{a}_rad_s": float(r) for a, r in zip("xyz", msg.rates_rad_s)}}
+        sig = {"seq": seq, **{f"rate_{a}_rad_s": float(r) for a, r in zip("xyz", msg.disc_rates_rad_s)}}
         return [(CanId.SET_SPEED, db.encode_message(CanId.SET_SPEED, sig))]
     if type(msg) in _SIMPLE:
         cid = _SIMPLE[type(msg)]

@@ -170,10 +170,10 @@ class SetSpeed:
     """Host -> rig: target spin rate of each disc (X, Y, Z), signed rad/s; reply ACK or NAK."""
 
     TYPE: ClassVar[MsgType] = MsgType.SET_SPEED
-    rates_rad_s: tuple[float, float, float]
+    disc_rates_rad_s: tuple[float, float, float]
 
     def pack(self) -> bytes:
-        return _SET_SPEED.pack(*self.rates_rad_s)
+        return _SET_SPEED.pack(*self.disc_rates_rad_s)
 
     @classmethod
     def unpack(cls, p: bytes) -> "SetSpeed":

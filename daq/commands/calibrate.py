@@ -13,7 +13,7 @@ from daq.calfile import write_calibration
 from daq.calsweep import record_sweep
 from daq.layout import LogReader, LogWriter, software_version
 from drivers import open_rig
-from estimator.calibration import FitResult, Sweep, default_speeds, fit_calibration, schedule
+from estimator.calibration import FitResult, Sweep, default_disc_rates, fit_calibration, schedule
 from rigcore.batch import SampleBatch
 from rigcore.config import positive
 from rigcore.constants import AXES, STANDARD_GRAVITY_M_S2
@@ -26,7 +26,7 @@ EXIT_UNRELIABLE = 3
 SESSION_KIND = "calibration-sweep"
 
 
-def _speeds(text: str) -> list[float]:
+def _rate_list(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -57,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
     p.add_argument("--g", dest="gravity_m_s2", type=positive, default=STANDARD_GRAVITY_M_S2, metavar="M_S2",
                    help=f"local gravity, m/s^2 (default {STANDARD_GRAVITY_M_S2})")
-    p.add_argument("--speeds", type=_speeds, metavar="LIST",
+    p.add_argument("--speeds", type=_rate_list, metavar="LIST",
                    help="comma-separated |rates| in rad/s, each run both ways (default: 5 levels up to the "
                         "fastest that keeps the readings inside the full scale)")
     p.add_argument("--dwell-s", type=positive, default=2.0, metavar="S",
@@ -102,15 +102,15 @@ def _live_sweep(args: argparse.Namespace) -> tuple[RigInfo, list[Sweep]]:
     spec = args.port if args.port is not None else f"can:{args.can}"
     with open_rig(spec) as rig:
         info = rig.identify()
-        speeds = args.speeds or default_speeds(info, args.gravity_m_s2)
-        for s in speeds:
+        levels = args.speeds or default_disc_rates(info, args.gravity_m_s2)
+        for s in levels:
             if abs(s) > info.max_rate_rad_s:
                 raise UserError(f"--speeds: {abs(s):g} rad/s is beyond the rig's limit of {info.max_rate_rad_s:g}")
-        rates = schedule(speeds)
+        rates = schedule(levels)
         if not args.quiet:
             print(f"rig calibrate: {len(rates)} steps, each held {args.dwell_s:g} s of the rig's clock once the "
                   f"discs have settled ({len(rates) * args.dwell_s:g} s and more)", file=sys.stderr, flush=True)
-        session = {"kind": SESSION_KIND, "speeds_rad_s": rates, "dwell_s": args.dwell_s,
+        session = {"kind": SESSION_KIND, "disc_rates_rad_s": rates, "dwell_s": args.dwell_s,
                    "attitude_deg": None if attitudes[0] is None else list(attitudes[0]), "port": spec}
         progress = (lambda i, n, rate: None) if args.quiet else _step
         if args.log is None:
@@ -131,7 +131,7 @@ def _record_logged(rig, info: RigInfo, rates: list[float], args, session: dict, 
                    overwrite=args.overwrite) as log:
         log.add_event("stream_start")
         batch = record_sweep(rig, rates, args.dwell_s, on_batch=log.append, on_step=progress,
-                             on_command=lambda t, r: log.add_event("speed_command", t_s=t, rates_rad_s=list(r)))
+                             on_command=lambda t, r: log.add_event("speed_command", t_s=t, disc_rates_rad_s=list(r)))
         log.add_event("stream_stop")
     return batch
 

@@ -28,11 +28,11 @@ class Finding:
     detail: dict
 
 
-def at_speed_index(rates_rad_s: np.ndarray, targets_rad_s, tolerance: float) -> int | None:
+def at_speed_index(disc_rates_rad_s: np.ndarray, target_rates_rad_s, tolerance: float) -> int | None:
     """First row at which every disc is within tolerance of its signed target, or None."""
-    target = np.asarray(targets_rad_s, dtype=np.float64)
+    target = np.asarray(target_rates_rad_s, dtype=np.float64)
     tol = np.maximum(tolerance * np.abs(target), AT_SPEED_MIN_RAD_S)
-    ok = np.all(np.abs(rates_rad_s - target) <= tol, axis=1)
+    ok = np.all(np.abs(disc_rates_rad_s - target) <= tol, axis=1)
     hits = np.flatnonzero(ok)
     return int(hits[0]) if len(hits) else None
 
@@ -98,7 +98,7 @@ class StreamBook:
         self._last_t_s = None
         self.at_speed = False
 
-    def observe(self, batch: SampleBatch, targets_rad_s, driver_events: Sequence[RigEvent] = ()) -> list[Finding]:
+    def observe(self, batch: SampleBatch, target_rates_rad_s, driver_events: Sequence[RigEvent] = ()) -> list[Finding]:
         """What `batch` shows (in row order), given the driver's events up to it (its gap or reboot
         comes just before it). A 'reboot' finding means the batch starts a new segment (the caller
         starts one in the log before writing it)."""
@@ -129,7 +129,7 @@ class StreamBook:
         if self._spin_start_t_s is None:
             self._spin_start_t_s = first_t
         if not self.at_speed:
-            i = at_speed_index(batch.disc_rate_rad_s, targets_rad_s, self.tolerance)
+            i = at_speed_index(batch.disc_rate_rad_s, target_rates_rad_s, self.tolerance)
             if i is not None:
                 self.at_speed = True
                 self._record_start_t_s = float(batch.t_s[i])

@@ -218,7 +218,7 @@ class SessionSettings:
 
     link: str
     """`drivers.open_rig` spec: a serial path or URL, or can:INTERFACE:CHANNEL."""
-    speeds_rad_s: tuple[float, float, float]
+    disc_rates_rad_s: tuple[float, float, float]
     duration_s: float
     output: Path
     bitrate: int | None = None
@@ -264,7 +264,7 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
         return next(k for k in keys if k in merged)
 
     link_key = need("port", "can")
-    speed_key = need("speed", "speeds")
+    rate_key = need("speed", "speeds")
     need("duration")
     need("output")
     if "bitrate" in merged and link_key != "can":
@@ -274,10 +274,10 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
                            "(--port) only")
     if "can_log" in merged and link_key != "can":
         raise SessionError(f"{_origin('can_log', config, command_line)}: a CAN frame log needs a CAN link (--can)")
-    speeds = merged[speed_key]
-    speeds = tuple(speeds) if speed_key == "speeds" else (speeds,) * 3
-    if not any(speeds):
-        raise SessionError(f"{_origin(speed_key, config, command_line)}: at least one disc must spin")
+    rates = merged[rate_key]
+    rates = tuple(rates) if rate_key == "speeds" else (rates,) * 3
+    if not any(rates):
+        raise SessionError(f"{_origin(rate_key, config, command_line)}: at least one disc must spin")
     methods = tuple(dict.fromkeys(merged.get("method", (DEFAULT_LIVE_METHOD,))))
     if "none" in methods:
         if len(methods) > 1:
@@ -285,7 +285,7 @@ def settings_from(merged: dict[str, Any], command_line: dict[str, Any], config: 
         methods = ()
     return SessionSettings(
         link=merged["port"] if link_key == "port" else "can:" + merged["can"],
-        speeds_rad_s=tuple(float(s) for s in speeds),
+        disc_rates_rad_s=tuple(float(s) for s in rates),
         duration_s=merged["duration"],
         output=Path(merged["output"]),
         bitrate=merged.get("bitrate"),

@@ -108,7 +108,7 @@ class Session:
         self.stop = stop
         self.observers = observers
         self.book = StreamBook(settings.tolerance)
-        self._speeds = np.array(settings.speeds_rad_s, dtype=np.float64)
+        self._disc_rates_rad_s = np.array(settings.disc_rates_rad_s, dtype=np.float64)
         self._next_reversal_s = settings.reversal_period_s or math.inf
         self._can_log: CanFrameLog | None = None
         self._recorder: Recorder | None = None
@@ -240,7 +240,7 @@ class Session:
         if self._rig is None:
             return
         rig, self._rig = self._rig, None
-        self._recorder.event("speed_command", self.book.last_t_s, rates_rad_s=[0.0, 0.0, 0.0], reason="stop")
+        self._recorder.event("speed_command", self.book.last_t_s, disc_rates_rad_s=[0.0, 0.0, 0.0], reason="stop")
         try:
             rig.close()
         finally:
@@ -345,9 +345,9 @@ class Session:
         half a second after identifying) is cleared by identifying again, once."""
         for attempt in (1, 2):
             try:
-                rig.set_speeds(self._speeds)
-                self._recorder.event("speed_command", self.book.last_t_s, rates_rad_s=_rates(self._speeds),
-                                     reason="start")
+                rig.set_disc_rates(self._disc_rates_rad_s)
+                self._recorder.event("speed_command", self.book.last_t_s,
+                                     disc_rates_rad_s=_rates(self._disc_rates_rad_s), reason="start")
                 rig.start_stream()
                 return
             except RigRefused:
@@ -359,7 +359,7 @@ class Session:
 
     def _take(self, batch: SampleBatch, driver_events: list[RigEvent]) -> None:
         rec = self._recorder
-        for f in self.book.observe(batch, self._speeds, driver_events):
+        for f in self.book.observe(batch, self._disc_rates_rad_s, driver_events):
             if f.kind == "reboot" and not f.detail.get("during_link_loss"):
                 rec.new_segment()
                 self.display.message(f"rig rebooted: segment {f.detail['segment']}")
@@ -384,10 +384,10 @@ class Session:
             if book.recorded_s >= s.duration_s:
                 return "completed", f"{s.duration_s:g} s recorded"
             if book.recorded_s >= self._next_reversal_s:
-                self._speeds = -self._speeds
+                self._disc_rates_rad_s = -self._disc_rates_rad_s
                 self._next_reversal_s += s.reversal_period_s
-                rig.set_speeds(self._speeds)
-                self._recorder.event("speed_command", book.last_t_s, rates_rad_s=_rates(self._speeds),
+                rig.set_disc_rates(self._disc_rates_rad_s)
+                self._recorder.event("speed_command", book.last_t_s, disc_rates_rad_s=_rates(self._disc_rates_rad_s),
                                      reason="reversal")
         elif book.spin_up_s > s.spin_up_timeout_s:
             rates = ", ".join(f"{r:.1f}" for r in (self._last_rates or ()))
@@ -395,7 +395,7 @@ class Session:
                 return "rig_fault", f"not at speed {s.spin_up_timeout_s:g} s after reconnecting (at {rates} rad/s)"
             raise SpinUpTimeout(
                 f"spin-up timeout: the discs were not within {s.tolerance:.0%} of "
-                f"({', '.join(f'{r:g}' for r in self._speeds)}) rad/s after {s.spin_up_timeout_s:g} s "
+                f"({', '.join(f'{r:g}' for r in self._disc_rates_rad_s)}) rad/s after {s.spin_up_timeout_s:g} s "
                 f"(at {rates} rad/s); discs stopped, {s.output} not written")
         return None
 

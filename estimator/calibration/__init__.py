@@ -6,8 +6,8 @@ from .dwells import Dwell, find_dwells
 from .fit import Sweep, fit_calibration
 from .gravity import attitude_to_force
 from .model import Calibration, DiscCalibration, FitLimits, FitResult, FitSummary
-from .schedule import default_speeds, schedule
+from .schedule import default_disc_rates, schedule
 
 __all__ = ["Calibration", "CalibrationMismatch", "DiscCalibration", "Dwell", "FitLimits", "FitResult",
            "FitSummary", "Sweep", "apply_calibration", "attitude_to_force", "calibrated_rig_info", "check_rig",
-           "default_speeds", "find_dwells", "fit_calibration", "schedule"]
+           "default_disc_rates", "find_dwells", "fit_calibration", "schedule"]

@@ -81,10 +81,10 @@ def _make(disc: int, start: int, stop: int, t: np.ndarray, w: np.ndarray, limits
     return Dwell(disc, start, stop, rate, tuple((int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])))
 
 
-def speed_levels(rates_rad_s, tolerance: float) -> list[float]:
+def rate_levels(disc_rates_rad_s, tolerance: float) -> list[float]:
     """Distinct |rate| levels among dwell rates (levels closer than `tolerance` relative merge)."""
     levels: list[float] = []
-    for r in sorted(abs(float(x)) for x in rates_rad_s):
+    for r in sorted(abs(float(x)) for x in disc_rates_rad_s):
         if not levels or r > levels[-1] * (1.0 + 2.0 * tolerance):
             levels.append(r)
     return levels

@@ -12,7 +12,7 @@ from rigcore.batch import SampleBatch
 from rigcore.constants import AXES, STANDARD_GRAVITY_M_S2
 from rigcore.riginfo import RigInfo
 
-from .dwells import find_dwells, speed_levels
+from .dwells import find_dwells, rate_levels
 from .gravity import GravityFit, fit_gravity, force_to_attitude
 from .harmonic import DiscFit, fit_disc
 from .model import DiscCalibration, FitLimits, FitResult, FitSummary
@@ -44,7 +44,7 @@ def fit_calibration(sweeps: list[Sweep], rig: RigInfo, gravity_m_s2: float = STA
         return FitResult(None, None, tuple(problems))
     for d, axis in enumerate(AXES):
         rates = [dw.rate_rad_s for ds in dwells[d] for dw in ds]
-        levels = speed_levels(rates, limits.rate_tolerance)
+        levels = rate_levels(rates, limits.rate_tolerance)
         if len(levels) < limits.min_speed_levels:
             problems.append(f"disc {axis}: too few speeds: {len(levels)} distinct |rate| level(s) "
                             f"({', '.join(f'{v:.1f}' for v in levels)} rad/s), need {limits.min_speed_levels}")
@@ -93,7 +93,7 @@ def _summary(sweeps, dwells, stage1: list[DiscFit], grav: GravityFit, gravity_m_
     poses = range(len(sweeps))
     return FitSummary(
         gravity_m_s2=gravity_m_s2, poses=len(sweeps), attitude_known=all(a is not None for a in attitudes),
-        speeds_rad_s=tuple(sorted({round(dw.rate_rad_s, 1) for ds in dwells[0] for dw in ds})),
+        disc_rates_rad_s=tuple(sorted({round(dw.rate_rad_s, 1) for ds in dwells[0] for dw in ds})),
         dwells=sum(len(ds) for ds in dwells[0]), samples=max(f.n_samples for f in stage1),
         reduced_chi2=_max_finite([_scatter(f) for f in stage1]),
         body_rate_rad_s=tuple(f.body_rate_rad_s[0] for f in stage1),

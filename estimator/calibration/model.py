@@ -50,7 +50,7 @@ class FitSummary:
     gravity_m_s2: float
     poses: int = setting(ge=0)
     attitude_known: bool = setting()
-    speeds_rad_s: tuple[float, ...] = setting()
+    disc_rates_rad_s: tuple[float, ...] = setting()
     """Distinct signed dwell rates found in the data (rounded), all poses."""
     dwells: int = setting(ge=0)
     samples: int = setting(ge=0)
@@ -89,7 +89,7 @@ class Calibration:
     def from_dict(d: dict) -> "Calibration":
         """The inverse of to_dict (no validation: daq.calfile validates files)."""
         fit = dict(d["fit"])
-        fit["speeds_rad_s"] = tuple(fit["speeds_rad_s"])
+        fit["disc_rates_rad_s"] = tuple(fit["disc_rates_rad_s"])
         fit["body_rate_rad_s"] = tuple(fit["body_rate_rad_s"])
         fit["attitudes_deg"] = tuple(tuple(a) for a in fit["attitudes_deg"])
         fit["attitudes_sigma_deg"] = tuple(tuple(a) for a in fit["attitudes_sigma_deg"])

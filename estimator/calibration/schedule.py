@@ -13,7 +13,7 @@ SLOWEST_FRACTION = 0.2
 """The slowest level's w^2 is this fraction of the fastest's."""
 
 
-def default_speeds(rig: RigInfo, gravity_m_s2: float = STANDARD_GRAVITY_M_S2,
+def default_disc_rates(rig: RigInfo, gravity_m_s2: float = STANDARD_GRAVITY_M_S2,
                    levels: int = DEFAULT_LEVELS) -> list[float]:
     """|rate| levels evenly spaced in w^2 up to the fastest rate that keeps r w^2 + g inside the
     full scale (and inside the rig's speed limit)."""
@@ -24,11 +24,11 @@ def default_speeds(rig: RigInfo, gravity_m_s2: float = STANDARD_GRAVITY_M_S2,
     return [round(w_max * math.sqrt(f), 1) for f in steps]
 
 
-def schedule(speeds_rad_s) -> list[float]:
+def schedule(disc_rates_rad_s) -> list[float]:
     """Signed rates in sweep order: each |level| forwards then backwards, levels alternating from
     the ends inwards (slowest, fastest, next slowest, ...) so that w^2 does not follow time and a
     slow drift is not taken for the centripetal term."""
-    mags = sorted({abs(float(s)) for s in speeds_rad_s})
+    mags = sorted({abs(float(s)) for s in disc_rates_rad_s})
     order = []
     lo, hi = 0, len(mags) - 1
     while lo <= hi:

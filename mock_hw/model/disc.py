@@ -39,11 +39,11 @@ class DiscState:
 class DiscModel:
     """One disc's spin as a list of closed-form segments, extended lazily at reversal instants."""
 
-    def __init__(self, cfg: DiscConfig, target_rad_s: float, *, reversal_period_s: float = 0.0,
+    def __init__(self, cfg: DiscConfig, target_rate_rad_s: float, *, reversal_period_s: float = 0.0,
                  start_from_rest: bool = False):
         self.cfg = cfg
         self._period = reversal_period_s
-        self._command = float(target_rad_s)
+        self._command = float(target_rate_rad_s)
         self._eps = cfg.ripple_fraction
         self._wr = 2.0 * math.pi * cfg.ripple_freq_hz
         # segment table: start time, nominal angle, nominal rate, target, tau, ripple integral
@@ -54,12 +54,12 @@ class DiscModel:
         self._extended_to = 0.0
 
     # --- commands -------------------------------------------------------------------------
-    def command(self, t_s: float, target_rad_s: float) -> None:
+    def command(self, t_s: float, target_rate_rad_s: float) -> None:
         """New target rate from t_s on (spin-up with the disc's tau); reversal keeps its phase."""
         self.extend_to(t_s)
         th, w, r = self._nominal_at_scalar(t_s)
         self._seg = [seg for seg in self._seg if seg[0] < t_s]
-        self._command = float(target_rad_s)
+        self._command = float(target_rate_rad_s)
         self._seg.append((t_s, th, w, self._command * self._reversal_sign(t_s), self.cfg.spin_up_tau_s, r))
         self._arrays = None
         self._extended_to = t_s

@@ -126,9 +126,9 @@ class Simulator:
         )
 
     # --- commands ---------------------------------------------------------------------------
-    def set_target_rates(self, rates_rad_s) -> None:
+    def set_target_rates(self, disc_rates_rad_s) -> None:
         """Command new target rates (rad/s, discs X, Y, Z) from model time now_s on."""
-        rates = [float(r) for r in rates_rad_s]
+        rates = [float(r) for r in disc_rates_rad_s]
         if len(rates) != 3:
             raise ValueError(f"need 3 rates, got {len(rates)}")
         limit = self.scene.rig.max_rate_rad_s

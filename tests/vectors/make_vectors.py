@@ -82,7 +82,7 @@ def serial_vectors() -> list[dict]:
     }
     v = [
         ok("hello", 0x01, 0, struct.pack("<H", 1), {"protocol_version": 1}),
-        ok("set_speed", 0x02, 1, struct.pack("<3f", 100.0, -50.5, 0.25), {"rates_rad_s": [100.0, -50.5, 0.25]}),
+        ok("set_speed", 0x02, 1, struct.pack("<3f", 100.0, -50.5, 0.25), {"disc_rates_rad_s": [100.0, -50.5, 0.25]}),
         ok("start_stream", 0x03, 2, b"", {}),
         ok("stop_stream", 0x04, 0xFFFF, b"", {}),
         ok("heartbeat", 0x05, 3, b"", {}),
@@ -131,7 +131,7 @@ def can_vectors() -> list[dict]:
         {"name": "hello", "id": 0x010, "data": struct.pack("<HH", 7, 1).hex(), "type": 0x01, "seq": 7,
          "fields": {"protocol_version": 1}},
         {"name": "set_speed", "id": 0x011, "data": struct.pack("<Hhhh", 8, rate(100.0), rate(-50.5), rate(0.25)).hex(),
-         "type": 0x02, "seq": 8, "fields": {"rates_rad_s": [100.0, -50.5, 0.25]}},
+         "type": 0x02, "seq": 8, "fields": {"disc_rates_rad_s": [100.0, -50.5, 0.25]}},
         {"name": "start_stream", "id": 0x012, "data": struct.pack("<H", 9).hex(), "type": 0x03, "seq": 9, "fields": {}},
         {"name": "stop_stream", "id": 0x013, "data": struct.pack("<H", 10).hex(), "type": 0x04, "seq": 10,
          "fields": {}},
