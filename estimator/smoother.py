@@ -85,7 +85,7 @@ class SmootherEstimator(Estimator):
                 else np.zeros(len(blocks), bool))
         span = busiest_span(blocks.t_s, rest, p.tune_span_s)
         jerk = p.jerk_density or tune(rig, p, var, blocks.sub(span), rest[span],
-                                      angular_jerk_factor=TUNE_ANGULAR_JERK_FACTOR)
+                                      angular_jerk_factor=TUNE_ANGULAR_JERK_FACTOR, from_pinned=True)
         model = Model.build(rig, p, var, jerk, p.angular_jerk_density)
         f = run_forward(model, blocks, rest, FilterState.start(model))
         x_s, p_s = run_backward(model, blocks.t_s, f.x, f.p)

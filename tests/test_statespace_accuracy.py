@@ -61,10 +61,8 @@ def test_the_real_record_in_band_and_full_band_against_quarter_turn():
 
 def test_lever_arms_are_modelled():
     """Disc centres 3-5 cm off the origin, body rates up to 3 rad/s, spin reversal every 2 s: the
-    self-tuned smoother's in-band error stays below 0.03 m/s^2 per axis (0.024/0.015/0.021 here;
-    0.003 at jerk_density 10: the likelihood picks about 330, and the 0.01 target is missed, see
-    docs/estimators.md); the same data with the centres left out of the rig description is off by
-    0.1-0.3 m/s^2."""
+    self-tuned smoother's in-band error stays below 0.01 m/s^2 per axis; the same data with the
+    centres left out of the rig description is off by 0.1-0.3 m/s^2."""
     over = {"duration_s": 20.0, "rig": {"centre_m": CENTRES, "spin_reversal_period_s": 2.0, "spin_up_tau_s": 0.02},
             "disc": {a: {"centre_m": c} for a, c in zip("xyz", CENTRES)}}
     motion = {"kind": "sines", "accel_offset_m_s2": [0.3, -0.2, 9.80665], "accel_amp_m_s2": [0.5, 0.5, 0.5],
@@ -80,7 +78,7 @@ def test_lever_arms_are_modelled():
         return np.sqrt(np.mean(err[ok] ** 2, axis=0)), ok.mean()
 
     rms, coverage = inband_rms(run)
-    assert np.all(rms < 0.03) and coverage > 0.8, (rms, coverage)
+    assert np.all(rms < 0.01) and coverage > 0.8, (rms, coverage)
     blind = dataclasses.replace(run, rig=dataclasses.replace(run.rig, centre_m=((0.0, 0.0, 0.0),) * 3))
     rms, coverage = inband_rms(blind)  # the misfit flags much of it; what is left is still far off
     assert np.all(rms > 0.1), rms

@@ -27,6 +27,7 @@ SPARSE_GROUP = 24
 NOISE_BLOCKS = 2000
 """The noise variance comes from about this many blocks spread over the record."""
 JERK_MIN, JERK_MAX = 0.01, 1e5
+"""The range the tuning searches."""
 TUNE_ANGULAR_JERK_FACTOR = 4.0
 """While the smoother tunes its jerk density, the body rate may change this much faster than the
 model's angular jerk density says: a rate that changes faster than the model allows (gusts)
@@ -34,7 +35,16 @@ otherwise passes for jerk of the force (the shipped quadcopter scene: 520 instea
 0.26 m/s^2 RMS instead of 0.04). The flights and the real record tune the same either way. The
 live filter, which tunes on its first 3 s, does not: there it lowered the jerk until the rate on
 the rate-step scenes was 0.08 rad/s RMS instead of 0.004."""
-"""The range the tuning searches."""
+TUNE_FULL_MODEL_FRACTION = 0.25
+"""The tuning counts only the blocks from the first whose measurement had the second-order rate
+terms (the rate pinned down, `passes.QUADRATIC_RATE_VAR`) on, where they are at least this
+fraction of its stretch. Before the rate is first pinned (by a spin reversal or rest), the readings miss
+r Omega^2 and, on lever arms, |c| Omega^2 (0.45 m/s^2 at 5 cm and 3 rad/s), and the likelihood
+would take that misfit for jerk (the lever-arm test's scene: 1100 at the first tuning and 370
+after the second instead of 0.5 and 0.36, and 0.02 m/s^2 in band instead of 0.002). Without them (no rest, no reversal) all count. The live
+filter does not do this: its tunings, each from a fresh state on its latest 3 s, would count
+little of the real record's motion (0.61/0.44/0.56 x quarter-turn in band there instead of
+0.50/0.26/0.33)."""
 REST_RATE_VAR = 1e-4
 """Per-block variance of the at-rest Omega = 0 measurement ((0.01 rad/s)^2: about 0.001 rad/s
 over a second of blocks, well above the Earth's rate)."""
@@ -98,13 +108,15 @@ class FilterState:
 @dataclass
 class Filtered:
     """The forward pass over K blocks: filtered states and covariances after each block, each
-    disc's normalised innovation (NaN where unused), the total log-likelihood and each block's."""
+    disc's normalised innovation (NaN where unused), the total log-likelihood and each block's,
+    and where the measurement had its second-order rate terms (`passes.forward`)."""
 
     x: np.ndarray
     p: np.ndarray
     nis: np.ndarray
     loglik: float
     block_loglik: np.ndarray
+    full_model: np.ndarray
 
 
 def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterState,
@@ -114,7 +126,7 @@ def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterSta
     those states (an iterated smoother's second pass)."""
     k = len(blocks)
     out_x, out_p = np.empty((k, NX)), np.empty((k, NX, NX))
-    nis, ll = np.empty((k, 3)), np.empty(k)
+    nis, ll, full = np.empty((k, 3)), np.empty(k), np.zeros(k, np.bool_)
     if about is None:
         x_lin, pinned = out_x, np.zeros(k, np.bool_)
     else:
@@ -125,8 +137,8 @@ def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterSta
                     blocks.rate_dot_rad_s2, np.ascontiguousarray(rest, np.bool_), model.half_block_s, model.radius,
                     model.centre, model.var, model.tau_v, model.tau_d, model.q_v, model.q_d, model.inv_tau_om,
                     REST_RATE_VAR, REST_ACCEL_VAR, state.x, state.p, state.carry, x_lin, about is not None, pinned,
-                    out_x, out_p, nis, ll)
-    return Filtered(out_x, out_p, nis, float(total), ll)
+                    out_x, out_p, nis, ll, full)
+    return Filtered(out_x, out_p, nis, float(total), ll, full)
 
 
 def run_backward(model: Model, t_s: np.ndarray, x_f: np.ndarray, p_f: np.ndarray,
@@ -203,31 +215,46 @@ def _sparse_noise_variance(blocks: Blocks, d: int) -> float:
 
 def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, rest: np.ndarray,
          xatol: float = 0.1, maxiter: int = 20, about: tuple[np.ndarray, np.ndarray] | None = None,
-         bounds: tuple[float, float] | None = None, angular_jerk_factor: float = 1.0) -> float:
+         bounds: tuple[float, float] | None = None, angular_jerk_factor: float = 1.0,
+         from_pinned: bool = False) -> float:
     """The maximum-likelihood jerk density on `blocks` (a stretch of the record): a bounded
     scalar search over its logarithm (to within xatol, at most maxiter filter passes) on the
     innovations' log-likelihood of the forward filter (linearised about `about`, see
     `run_forward`), between `bounds` (default JERK_MIN, JERK_MAX). Only blocks where every disc
     holds its rate count: a spin-up or reversal fits the block's linear disc-rate model worst,
-    and the tuning would take that misfit for motion. The body rate is given angular_jerk_factor
-    times its angular jerk density meanwhile (see TUNE_ANGULAR_JERK_FACTOR)."""
+    and the tuning would take that misfit for motion. With `from_pinned`, only the blocks from the
+    first one whose measurement had the second-order rate terms on count, where there are enough
+    of them (see TUNE_FULL_MODEL_FRACTION).
+    The body rate is given angular_jerk_factor times its angular jerk density meanwhile (see
+    TUNE_ANGULAR_JERK_FACTOR)."""
     from scipy.optimize import minimize_scalar  # imported here: only the offline tuning needs it
 
     if len(blocks) < 10:
         return JERK_DEFAULT
 
-    steady = holding_rate(blocks.rate_rad_s, blocks.rate_dot_rad_s2, p.rate_tolerance).all(axis=1)
+    lo, hi = bounds or (JERK_MIN, JERK_MAX)
+
+    def forward_at(jerk):
+        model = Model.build(rig, p, var, jerk, angular_jerk_factor * p.angular_jerk_density)
+        return run_forward(model, blocks, rest, FilterState.start(model), about)
+
+    counted = holding_rate(blocks.rate_rad_s, blocks.rate_dot_rad_s2, p.rate_tolerance).all(axis=1)
+    if from_pinned:
+        try:
+            pinned = np.logical_or.accumulate(forward_at(min(max(JERK_DEFAULT, lo), hi)).full_model)
+        except ZeroDivisionError:
+            pinned = np.zeros_like(counted)
+        if (counted & pinned).sum() >= TUNE_FULL_MODEL_FRACTION * counted.sum():
+            counted &= pinned
 
     def cost(z):
-        model = Model.build(rig, p, var, math.exp(z), angular_jerk_factor * p.angular_jerk_density)
         try:
-            f = run_forward(model, blocks, rest, FilterState.start(model), about)
+            f = forward_at(math.exp(z))
         except ZeroDivisionError:  # a tuning far off makes the filter singular: the worst cost
             return 1e300
-        ll = float(np.sum(f.block_loglik[steady]))
+        ll = float(np.sum(f.block_loglik[counted]))
         return -ll if math.isfinite(ll) else 1e300
 
-    lo, hi = bounds or (JERK_MIN, JERK_MAX)
     res = minimize_scalar(cost, bounds=(math.log(lo), math.log(hi)), method="bounded",
                           options={"xatol": xatol, "maxiter": maxiter})
     return math.exp(float(res.x))

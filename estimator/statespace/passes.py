@@ -17,10 +17,12 @@ this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms 
 
 @numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
-            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, pinned, out_x, out_p, out_nis, out_ll):
+            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, pinned, out_x, out_p, out_nis, out_ll,
+            out_full):
     """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
     out_x[k], out_p[k] hold the filtered state and covariance, out_nis[k, d] disc d's normalised
-    innovation (NaN if unused), out_ll[k] the block's log-likelihood. Returns the total.
+    innovation (NaN if unused), out_ll[k] the block's log-likelihood, out_full[k] whether its
+    measurement had the second-order rate terms (the whole model). Returns the total.
     With use_lin, the measurement is linearised about x_lin[k] (a previous pass's smoothed
     states) instead of the running estimate, and its second-order rate terms count where
     pinned[k] (that pass knew the rate there) as well as where this filter knows it."""
@@ -42,6 +44,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
         ll = 0.0
         # the second-order rate terms inform the rate only once it is pinned down (see measurement)
         quadratic = max(p[6, 6], p[7, 7], p[8, 8]) < QUADRATIC_RATE_VAR or (use_lin and pinned[k])
+        out_full[k] = quadratic
         for d in range(3):
             out_nis[k, d] = np.nan
             if count[k, d] == 0:
