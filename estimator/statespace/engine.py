@@ -38,13 +38,13 @@ the rate-step scenes was 0.08 rad/s RMS instead of 0.004."""
 TUNE_FULL_MODEL_FRACTION = 0.25
 """The tuning counts only the blocks from the first whose measurement had the second-order rate
 terms (the rate pinned down, `passes.QUADRATIC_RATE_VAR`) on, where they are at least this
-fraction of its stretch. Before the rate is first pinned (by a spin reversal or rest), the readings miss
-r Omega^2 and, on lever arms, |c| Omega^2 (0.45 m/s^2 at 5 cm and 3 rad/s), and the likelihood
-would take that misfit for jerk (the lever-arm test's scene: 1100 at the first tuning and 370
-after the second instead of 0.5 and 0.36, and 0.02 m/s^2 in band instead of 0.002). Without them (no rest, no reversal) all count. The live
-filter does not do this: its tunings, each from a fresh state on its latest 3 s, would count
-little of the real record's motion (0.61/0.44/0.56 x quarter-turn in band there instead of
-0.50/0.26/0.33)."""
+fraction of its stretch. Before the rate is first pinned (by a spin reversal or rest), the
+readings miss r Omega^2 and, on lever arms, |c| Omega^2 (0.45 m/s^2 at 5 cm and 3 rad/s), and
+the likelihood would take that misfit for jerk (the lever-arm test's scene: 1100 at the first
+tuning and 370 after the second instead of 0.5 and 0.36, and 0.02 m/s^2 in band instead of
+0.002). Without them (no rest, no reversal) all count. The live filter does not do this: its
+tunings, each from a fresh state on its latest 3 s, would count little of the real record's
+motion (0.61/0.44/0.56 x quarter-turn in band there instead of 0.50/0.26/0.33)."""
 REST_RATE_VAR = 1e-4
 """Per-block variance of the at-rest Omega = 0 measurement ((0.01 rad/s)^2: about 0.001 rad/s
 over a second of blocks, well above the Earth's rate)."""
