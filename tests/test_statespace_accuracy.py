@@ -49,9 +49,9 @@ def test_generated_flights_in_band_and_full_band_against_quarter_turn(seed):
 @pytest.mark.skipif(not REAL_FLIGHT_DIR.is_dir(), reason=f"the real flight record is not here ({REAL_FLIGHT_DIR})")
 def test_the_real_record_in_band_and_full_band_against_quarter_turn():
     """The PX4 record: handheld motion with a pick-up and a put-down (shocks, flagged
-    INCONSISTENT), then still. Y and Z meet the flight bounds; X, which quarter-turn gets best
-    (its discs about Y and Z see the smaller rates), does not: 0.53 x for smoother, 0.50 x for
-    kalman in band (docs/estimators.md)."""
+    INCONSISTENT), then still. Y and Z meet the flight bounds; X, which quarter-turn gets best,
+    does not: 0.53 x for smoother, 0.50 x for kalman in band. The handheld rate's content at
+    8-24 Hz sets that floor (docs/estimators.md, "When it fails")."""
     run = simulate("real-flight", build_scene("real-flight"))
     r = _ratios(run)
     assert np.all(r["smoother"][0][1:] <= 0.33) and r["smoother"][0][0] <= 0.6, r
