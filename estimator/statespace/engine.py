@@ -239,7 +239,8 @@ def tune(rig: RigInfo, p: StateSpaceParams, var: np.ndarray, blocks: Blocks, res
         return run_forward(model, blocks, rest, FilterState.start(model), about)
 
     counted = holding_rate(blocks.rate_rad_s, blocks.rate_dot_rad_s2, p.rate_tolerance).all(axis=1)
-    if from_pinned:
+    # with every disc holding its rate and no rest, nothing pins the rate: no pass needed to see that
+    if from_pinned and (rest.any() or not counted.all()):
         try:
             pinned = np.logical_or.accumulate(forward_at(min(max(JERK_DEFAULT, lo), hi)).full_model)
         except ZeroDivisionError:
