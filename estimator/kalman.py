@@ -40,15 +40,12 @@ CHECK_BLOCKS = 16
 """The filter checks whether to retune every this many blocks (counted from the first)."""
 RETUNE_MISFIT = 3.0
 """A step whose readings fit this many times worse than just after the last tuning retunes."""
-EMIT_S = 0.02
-"""New blocks are filtered and estimates emitted once this much data has come in (fewer, larger
-steps cost less per sample; the estimates themselves do not depend on it)."""
 
 
 @dataclass(frozen=True)
 class KalmanParams(StateSpaceParams):
     lag_s: float = param(
-        0.05, "each estimate uses the samples up to this long after its instant (fixed-lag smoothing; "
+        0.03, "each estimate uses the samples up to this long after its instant (fixed-lag smoothing; "
               "0: the filter alone, causal)", ge=0, le=10)
     noise_warmup_s: float = param(
         1.0, "the noise variance is estimated from this much data before the first estimate (unless "
@@ -136,7 +133,7 @@ class KalmanEstimator(Estimator):
             self._pending.append(blocks)
         if self._model is None and not self._start(final):
             return Estimates.empty()
-        if not final and (not self._pending or self._pending[-1].t_s[-1] - self._pending[0].t_s[0] < EMIT_S):
+        if not final and not self._pending:  # every new block is filtered and emitted at once
             return Estimates.empty()
         blocks = Blocks.concat(self._pending) if self._pending else Blocks(0)
         self._pending = []
@@ -144,7 +141,7 @@ class KalmanEstimator(Estimator):
         for start in range(0, max(len(blocks), 1), MAX_STEP_BLOCKS):  # keeps the history short
             last = start + MAX_STEP_BLOCKS >= len(blocks)
             self._filter(blocks.sub(slice(start, start + MAX_STEP_BLOCKS)))
-            parts.append(self._emit(final and last))
+            parts.append(self._emit(final and last, self._stream.open_t_s if last else -np.inf))
         return Estimates.concat(parts)
 
     def _start(self, final: bool) -> bool:
@@ -238,11 +235,14 @@ class KalmanEstimator(Estimator):
             out[full] = window_test(sums, self._model.var, p.rest_vibration_m_s2) & same
         return out
 
-    def _emit(self, final: bool) -> Estimates:
+    def _emit(self, final: bool, next_t_s: float) -> Estimates:
+        """The estimates whose blocks (those up to t + lag_s) are all in: every block before
+        next_t_s (the open block's time) is filtered, and none to come is earlier than it."""
         h, p, model = self._hist, self.params, self._model
         if len(h.t_s) == 0:
             return Estimates.empty()
-        limit = h.t_s[-1] if final else h.t_s[-1] - p.lag_s - 1e-9
+        ahead_of = max(h.t_s[-1], next_t_s - 1e-9) if math.isfinite(next_t_s) else h.t_s[-1]
+        limit = h.t_s[-1] if final else ahead_of - p.lag_s - 1e-9
         t = self._grid.take(float(h.t_s[0]), float(limit)) if limit >= h.t_s[0] else np.empty(0)
         t = t[t >= h.t_s[0]]
         if len(t) == 0:
@@ -257,6 +257,10 @@ class KalmanEstimator(Estimator):
         ahead = j <= k  # predicted to t already
         xt, std = hermite(np.where(ahead, t, h.t_s[k]), np.where(ahead, t, h.t_s[k1]), xk, xk1, pk, pk1, t,
                           model.inv_tau_om)
+        # converged or not is what the blocks have told the filter, not how far the model's
+        # process noise spreads a prediction past the last block (at a high jerk density, an
+        # estimate 4 ms ahead of it would fail the accel std limit)
+        std[ahead] = np.sqrt(np.maximum(np.diagonal(h.p[j[ahead]], axis1=1, axis2=2), 0.0))
         ratio, samples = consistency_ratio(h.nis, h.count, h.t_s, t, p.consistency_window_s, last=j)
         bad = inconsistent(ratio, samples, self._baselines(ratio), p.consistency_factor)
         est = make_estimates(t, xt, std, k, h.t_s, h.gap_before, h.saturated, h.count, h.rate_rad_s,

@@ -89,7 +89,7 @@ def test_reversals_flip_the_discs_and_give_the_rate_from_dc(tmp_path, capsys):
         est = log.estimates("kalman")
     ok = np.all(np.isfinite(est["omega"]), axis=1) & (est["valid"] == 1)
     assert ok.sum() > 100  # rate from DC once a reversal calibrated each disc's bias
-    assert est["t"][ok][0] > commands[1]["t_s"] - 0.1  # the fixed-lag estimate sees lag_s (0.05 s) ahead
+    assert est["t"][ok][0] > commands[1]["t_s"] - 0.1  # the fixed-lag estimate sees lag_s (0.03 s) ahead
     np.testing.assert_allclose(np.median(est["omega"][ok], axis=0), OMEGA_RAD_S, atol=0.01)
 
 

@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.benchmark import latency
 from bench.configs import config
 from bench.inband import band_edge_hz, compare, filtered_error, grid
 from bench.metrics import scored
+from bench.realmotion import MotionScene
 from bench.runner import run_config
-from bench.scenes import build_scene, simulate
+from bench.scenes import build_scene, simulate, step_test
 
 REAL_FLIGHT_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_flights"
 CENTRES = [[0.03, -0.04, 0.05], [-0.02, 0.05, 0.03], [0.04, 0.03, -0.05]]
@@ -50,13 +52,24 @@ def test_generated_flights_in_band_and_full_band_against_quarter_turn(seed):
 def test_the_real_record_in_band_and_full_band_against_quarter_turn():
     """The PX4 record: handheld motion with a pick-up and a put-down (shocks, flagged
     INCONSISTENT), then still. Y and Z meet the flight bounds; X, which quarter-turn gets best
-    (its discs about Y and Z see the smaller rates), does not: 0.53 x for smoother, 0.50 x for
-    kalman in band (docs/estimators.md)."""
+    (its discs about Y and Z see the smaller rates), does not for smoother: 0.53 x in band
+    (docs/estimators.md); kalman is 0.47 x there."""
     run = simulate("real-flight", build_scene("real-flight"))
     r = _ratios(run)
     assert np.all(r["smoother"][0][1:] <= 0.33) and r["smoother"][0][0] <= 0.6, r
     assert np.all(r["smoother"][1] <= 0.7), r
-    assert np.all(r["kalman"][0] <= 0.55), r
+    assert np.all(r["kalman"][0] <= 0.5), r
+
+
+def test_kalman_group_delay_at_its_defaults_is_within_one_turn():
+    """The step test on a generated flight (1 m/s^2 added to its motion at 5 s; the difference of
+    two runs with the same noise, each estimate timed when update() returns it): kalman at its
+    defaults answers within one turn (62.8 ms at 100 rad/s), sooner than quarter-turn."""
+    ms = MotionScene("flight", 101)
+    test = step_test(ms.name, ms.scene())
+    kalman, _ = latency(config("kalman"), test)
+    quarter_turn, _ = latency(config("quarter-turn"), test)
+    assert kalman <= 2 * math.pi / 100.0 and kalman < quarter_turn, (kalman, quarter_turn)
 
 
 def test_lever_arms_are_modelled():

@@ -192,6 +192,12 @@ class BlockStream:
     def open_rows(self) -> int:
         return int(self._ci[3])
 
+    @property
+    def open_t_s(self) -> float:
+        """The reference time of the open block (inf if none): every block still to come has a
+        later one, so the closed blocks are all those up to any earlier instant."""
+        return float(self._cf[0]) + 0.5 * self.block_s if self._ci[1] == 1 else np.inf
+
     def push(self, batch: SampleBatch) -> Blocks:
         n = len(batch)
         out = Blocks(n + 1)
