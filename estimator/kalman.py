@@ -55,6 +55,10 @@ class KalmanParams(StateSpaceParams):
              "first estimate, then again on the latest this many seconds every retune_s (unless "
              "jerk_density is given)", gt=0)
     retune_s: float = param(30.0, "how often the jerk density is tuned again (0: never)", ge=0)
+    robust_factor: float = param(
+        3.0, "a disc's block that fits this many times worse than its typical level (and the chi-square "
+             "bound) is taken with its noise scaled to fit, so a step or shock moves the biases no more than "
+             "a usual block (0: off)", ge=0)
 
 
 class _History:
@@ -208,7 +212,7 @@ class KalmanEstimator(Estimator):
             self._recent.append((blocks, rest))
             while len(self._recent) > 1 and self._recent[1][0].t_s[0] <= blocks.t_s[-1] - self.params.tune_span_s:
                 self._recent.popleft()
-        f = run_forward(self._model, blocks, rest, self._state)
+        f = run_forward(self._model, blocks, rest, self._state, robust=self.params.robust_factor)
         used = np.isfinite(f.nis)
         misfit = float(np.nansum(f.nis) / max(1, blocks.count[used].sum()))
         if not math.isfinite(self._misfit_tuned):

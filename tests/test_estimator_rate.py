@@ -50,16 +50,17 @@ def test_an_added_bias_changes_nothing_with_spin_reversal():
     np.testing.assert_allclose(err1[mask], err0[mask], atol=1e-4, equal_nan=True)
 
 
-@pytest.mark.parametrize("method, bound", [("smoother", 0.005), ("kalman", 0.007)])
-def test_state_space_rate_with_spin_reversal(method, bound):
+@pytest.mark.parametrize("method", ["smoother", "kalman"])
+def test_state_space_rate_with_spin_reversal(method):
     """The state-space model needs no reversal bookkeeping: DC = b - r (w + O)^2 with b shared by
     both spin directions separates the bias from the rate by itself. The live filter, which sees
-    each reversal only from one side until it is past, is within 0.007 rad/s (0.006 on X, above
-    the 0.005 aimed at; 0.004 and 0.002 on Y and Z: scripts/estimator_accuracy)."""
+    each reversal only from one side until it is past, needs its robust update for that: the
+    rate steps start on reversal instants, and without it the misfit there goes into the bias
+    (0.006 rad/s on X; 0.0043 / 0.0025 / 0.0020 with it, docs/estimators.md)."""
     rig, block = simulate("rate-steps-bias")
     _, err, mask = _settled(rig, block, method=method)
     rms = _rms(err, mask)
-    assert np.all(rms < bound), rms
+    assert np.all(rms < 0.005), rms
 
 
 def test_at_rest_calibration_with_a_constant_bias():

@@ -104,7 +104,7 @@ def _fixed(method, rig, samples, **params):
 def test_the_live_filter_at_a_long_lag_is_the_smoother():
     rig, block = simulate_modified("quadcopter", 8.0, sensors={"noise_var_m2_s4": 1e-4})
     smooth = _fixed("smoother", rig, block.samples, iterate=False)  # one pass, as the live filter
-    live = _fixed("kalman", rig, block.samples, lag_s=10.0)
+    live = _fixed("kalman", rig, block.samples, lag_s=10.0, robust_factor=0.0)  # as the smoother's filter
     assert len(live) == len(smooth) > 700
     np.testing.assert_array_equal(live.t_s, smooth.t_s)
     np.testing.assert_allclose(live.accel_m_s2, smooth.accel_m_s2, atol=1e-9)

@@ -89,7 +89,7 @@ class FilterState:
     @staticmethod
     def start(model: Model) -> "FilterState":
         x, p = model.initial()
-        return FilterState(x, p, np.zeros(2))
+        return FilterState(x, p, np.zeros(6))
 
     def copy(self) -> "FilterState":
         return FilterState(self.x.copy(), self.p.copy(), self.carry.copy())
@@ -108,10 +108,11 @@ class Filtered:
 
 
 def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterState,
-                about: tuple[np.ndarray, np.ndarray] | None = None) -> Filtered:
+                about: tuple[np.ndarray, np.ndarray] | None = None, robust: float = 0.0) -> Filtered:
     """Filter the blocks in order, continuing from `state` (updated in place); with `about`
     (smoothed states and covariances of an earlier pass over the same blocks), linearised about
-    those states (an iterated smoother's second pass)."""
+    those states (an iterated smoother's second pass); robust > 0 down-weights blocks that fit
+    far worse than the noise (see `passes.forward`)."""
     k = len(blocks)
     out_x, out_p = np.empty((k, NX)), np.empty((k, NX, NX))
     nis, ll = np.empty((k, 3)), np.empty(k)
@@ -125,7 +126,7 @@ def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterSta
                     blocks.rate_dot_rad_s2, np.ascontiguousarray(rest, np.bool_), model.half_block_s, model.radius,
                     model.centre, model.var, model.tau_v, model.tau_d, model.q_v, model.q_d, model.inv_tau_om,
                     REST_RATE_VAR, REST_ACCEL_VAR, state.x, state.p, state.carry, x_lin, about is not None, pinned,
-                    out_x, out_p, nis, ll)
+                    robust, out_x, out_p, nis, ll)
     return Filtered(out_x, out_p, nis, float(total), ll)
 
 

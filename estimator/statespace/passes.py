@@ -10,6 +10,8 @@ import numpy as np
 from .layout import FASTMATH, NB, NX
 from .model import measurement, predict, update_disc, update_zero
 
+MISFIT_MEMORY_BLOCKS = 250.0
+"""The robust update's typical misfit follows about this many blocks (2 s at 8 ms)."""
 QUADRATIC_RATE_VAR = 0.1 ** 2
 """The body rate counts as pinned down (by rest or a spin reversal) once its variance is below
 this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms too."""
@@ -17,13 +19,19 @@ this ((0.1 rad/s)^2): from then on the filter linearises its second-order terms 
 
 @numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, tau_v, tau_d, q_v, q_d, inv_tau_om,
-            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, pinned, out_x, out_p, out_nis, out_ll):
-    """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev]); after block k
+            var_rest_rate, var_rest_accel, x, p, carry, x_lin, use_lin, pinned, robust, out_x, out_p, out_nis, out_ll):
+    """Filter blocks 0..K-1 from the carried state (x, P; carry = [started, t_prev, and each disc's
+    typical log misfit, and how many blocks that has seen]); after block k
     out_x[k], out_p[k] hold the filtered state and covariance, out_nis[k, d] disc d's normalised
     innovation (NaN if unused), out_ll[k] the block's log-likelihood. Returns the total.
     With use_lin, the measurement is linearised about x_lin[k] (a previous pass's smoothed
     states) instead of the running estimate, and its second-order rate terms count where
-    pinned[k] (that pass knew the rate there) as well as where this filter knows it."""
+    pinned[k] (that pass knew the rate there) as well as where this filter knows it.
+    With robust > 0, a disc's block whose normalised innovation per sample exceeds robust times
+    its typical level (a geometric moving average over about MISFIT_MEMORY_BLOCKS blocks, carried)
+    and the chi-square bound is taken again with its noise variance scaled up to fit at that
+    level: a step or shock the model cannot explain then moves the slow states (the biases) no
+    more than a block that fits as usual. out_nis and out_ll are those of the first update."""
     m = np.empty((NX, NX))
     beta = np.empty(NB)
     jac = np.empty((NB, NX))
@@ -31,6 +39,8 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
     ws = np.empty((NB, NB))
     wa = np.empty((NB, NB))
     wz = np.empty((NB, 1 + NX))
+    x0 = np.empty(NX)
+    p0 = np.empty((NX, NX))
     total = 0.0
     for k in range(t.shape[0]):
         if carry[0] != 0.0:
@@ -47,9 +57,27 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
             if count[k, d] == 0:
                 continue
             xl = x_lin[k] if use_lin else x
+            if robust > 0.0:
+                for a in range(NX):
+                    x0[a] = x[a]
+                    for b in range(NX):
+                        p0[a, b] = p[a, b]
             measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, quadratic, beta, jac)
             nis, ll_d = update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d], beta, jac,
                                     xl, use_lin, wu, ws, wa, wz)
+            n_d = count[k, d]
+            typical = math.exp(carry[2 + d]) if carry[5] > 0.0 else nis / n_d
+            if nis > 0.0:  # a running mean at first, then a moving average
+                carry[2 + d] += (math.log(nis / n_d) - carry[2 + d]) / min(carry[5] + 1.0, MISFIT_MEMORY_BLOCKS)
+            if robust > 0.0 and nis > robust * typical * n_d and nis > n_d + 5.0 * math.sqrt(2.0 * n_d):
+                for a in range(NX):
+                    x[a] = x0[a]
+                    for b in range(NX):
+                        p[a, b] = p0[a, b]
+                measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, quadratic, beta, jac)
+                scale = nis / (typical * n_d)
+                update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d] * scale, beta, jac,
+                            xl, use_lin, wu, ws, wa, wz)
             out_nis[k, d] = nis
             ll += ll_d
         if rest[k]:
@@ -61,6 +89,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
                 out_p[k, a, b] = p[a, b]
         out_ll[k] = ll
         total += ll
+        carry[5] += 1.0
     return total
 
 
