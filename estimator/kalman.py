@@ -7,7 +7,10 @@ samples up to t + lag, whatever the chunking. The sensor noise comes from the fi
 `noise_warmup_s` of data (or `noise_var_m2_s4`), the jerk density from maximum likelihood on the
 first `tune_span_s` (so the first estimates come after that warm-up) and again on the latest
 `tune_span_s` every `retune_s`; at-rest stretches are found as they end their first
-`rest_window_s`, and spin reversals fix the biases by themselves.
+`rest_window_s`, and spin reversals fix the biases by themselves. A disc's block that fits far
+worse than usual (a step, a shock) is taken with its noise scaled to fit (`robust_factor`), so
+it does not move the biases more than a usual block. Every new block is filtered when it closes
+and each estimate goes out as soon as its blocks are in.
 """
 from __future__ import annotations
 

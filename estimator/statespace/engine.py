@@ -112,7 +112,7 @@ def run_forward(model: Model, blocks: Blocks, rest: np.ndarray, state: FilterSta
     """Filter the blocks in order, continuing from `state` (updated in place); with `about`
     (smoothed states and covariances of an earlier pass over the same blocks), linearised about
     those states (an iterated smoother's second pass); robust > 0 down-weights blocks that fit
-    far worse than the noise (see `passes.forward`)."""
+    far worse than usual (see `passes.forward`)."""
     k = len(blocks)
     out_x, out_p = np.empty((k, NX)), np.empty((k, NX, NX))
     nis, ll = np.empty((k, 3)), np.empty(k)
