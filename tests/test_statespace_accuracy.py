@@ -61,6 +61,17 @@ def test_the_real_record_in_band_and_full_band_against_quarter_turn():
     assert np.all(r["kalman"][0] <= 0.5), r
 
 
+def test_the_causal_filter_marks_its_estimates_past_the_last_block_valid():
+    """At lag 0 every estimate is the filtered state carried past the last block; converged or
+    not is judged on that block's posterior, not on the prediction's spread (which at the flight's
+    jerk density exceeds the accel std limit within a few ms and used to leave only the estimates
+    at a block's instant valid: 27 % of a flight)."""
+    run = simulate("flight-101", build_scene("flight", {"seed": 101, "duration_s": 12.0}))
+    est = run_config(config("kalman", lag_s=0.0), run, chunk_rows=2000).estimates
+    tuned = est.t_s > 4.0  # after the first tuning (tune_span_s, 3 s)
+    assert est.valid[tuned].mean() > 0.98, est.valid[tuned].mean()
+
+
 def test_kalman_group_delay_at_its_defaults_is_within_one_turn():
     """The step test on a generated flight (1 m/s^2 added to its motion at 5 s; the difference of
     two runs with the same noise, each estimate timed when update() returns it): kalman at its
