@@ -3,6 +3,7 @@ compilation) and their cost never delay recording or the session's control of th
 in through a queue; estimates go out through a callback."""
 from __future__ import annotations
 
+import os
 import queue
 import threading
 from typing import Callable
@@ -12,6 +13,10 @@ import numpy as np
 from rigcore.batch import SampleBatch
 from rigcore.riginfo import RigInfo
 
+ESTIMATOR_NICENESS = 5
+"""How much lower the estimators' thread's CPU priority is than the session's (Linux: a thread's
+own nice value): on a busy machine reading the link and the heartbeat come first, and the
+estimators, which may fall behind (MAX_BACKLOG), take what is left."""
 MAX_BACKLOG = 500
 """Batches waiting for the estimators beyond which new ones skip them (a few seconds of rows)."""
 _NEW_SEGMENT = object()
@@ -66,6 +71,7 @@ class LiveEstimators:
             self._emit(method, e)
 
     def _run(self) -> None:
+        _yield_to_recording()
         try:
             while True:
                 item = self._queue.get()
@@ -88,6 +94,15 @@ class LiveEstimators:
         if self.skipped_rows:
             self.notices.append(f"{', '.join(self._estimators)}: fell behind the link and skipped {self.skipped_rows} "
                                 "rows (the log has every row; rig reprocess gives the estimates of all of them)")
+
+
+def _yield_to_recording() -> None:
+    """Lower this thread's priority by ESTIMATOR_NICENESS (where threads have their own)."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + ESTIMATOR_NICENESS)
+    except (AttributeError, OSError):
+        pass  # no per-thread priority here: the estimators share the session's
 
 
 WARM_UP_ROWS = 2000
