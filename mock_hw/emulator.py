@@ -92,7 +92,9 @@ class Emulator:
         self._held: list[Message] = []
         self.link_ended = threading.Event()
         """Set each time a host's link ends (for in-process users that must know; never cleared here)."""
-        self._log("boot", realtime=config.realtime)
+        # the boot event's wall time is the model clock's zero, read next to it (a log line written
+        # later, on a busy machine, would make rows look sent before their time)
+        self.events.append(Event(0.0, time.time() - (clock() - self._t0), "boot", {"realtime": config.realtime}))
 
     # --- the loop ------------------------------------------------------------------------------
     def serve(self, stop: threading.Event) -> None:
