@@ -99,11 +99,12 @@ class LivePage:
         self._started = threading.Event()
         self._thread.start()  # the page is started on that thread: its end-with-parent signal follows it
         self._started.wait()
-        if self._current is None or not self._current.url:
+        first = self._current
+        if first is None:
             why = self.ended[-1] if self.ended else "no message"
             self._thread.join()
             raise UserError(f"--view: the live page did not start ({why})")
-        self.url: str = self._current.url
+        self.url: str = first.url
 
     def _start(self, port: int) -> _PageProcess | None:
         page = _PageProcess(self._path, self._host, port)
