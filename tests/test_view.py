@@ -373,3 +373,20 @@ def test_feed_of_a_log_with_live_estimates(tmp_path):
     arrival = feed.arrival_rate()
     assert arrival["rows_per_s"].sum() == n
     feed.close()
+
+
+def test_a_page_that_cannot_start_ends_the_session_before_the_rig_is_opened(tmp_path):
+    """`rig acquire --view` on a port another program holds: one line saying why, exit 2, and no
+    log (the rig was never opened)."""
+    out = tmp_path / "r.h5"
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        acq = subprocess.run([sys.executable, "-m", "daq.cli", "acquire", "--port", str(tmp_path / "no-rig"),
+                              "--speed", "100", "--duration", "1", "-o", str(out), "--view", "--view-port", str(port)],
+                             cwd=REPO, capture_output=True, text=True, timeout=120)
+    lines = acq.stderr.strip().splitlines()
+    assert acq.returncode == 2 and len(lines) == 1, acq.stderr
+    assert "--view: the live page did not start" in lines[0] and "cannot listen" in lines[0] and str(port) in lines[0]
+    assert not out.exists()
