@@ -19,6 +19,7 @@ from wire.links import BYTE_FRAMINGS, BYTES, DEFAULT_LINK, LINK_KINDS, LinkKind,
 
 from .emulator import EmulatorConfig
 from .faults import FaultConfig
+from .firmware import WATCHDOG_S
 from .scenes import load_mock_scene
 from .serve import make_emulator
 
@@ -67,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "except for a replay, which ends with the scene)")
     p.add_argument("--batch-ms", type=positive, default=5.0, metavar="MS",
                    help="time span of one SAMPLES message, and the real-time pacing period (default 5)")
+    p.add_argument("--watchdog-ms", type=positive, default=WATCHDOG_S * 1000.0, metavar="MS",
+                   help=f"stop the discs and the stream after this long without a host frame (default "
+                        f"{WATCHDOG_S * 1000:g}, the rig's; longer gives a loaded test machine room)")
     f = p.add_argument_group("fault injection (override the scene's [faults] table)")
     f.add_argument("--bit-error-rate", type=_fault_option("bit_error_rate"), metavar="P",
                    help="per byte of outgoing frames")
@@ -144,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     scene, scene_faults = load_mock_scene(args.scene)
     scene = scene.with_overrides(duration_s=args.duration, seed=args.seed)
     config = EmulatorConfig(realtime=not args.fast, batch_s=args.batch_ms / 1000.0,
-                            faults=_faults(scene_faults, args))
+                            faults=_faults(scene_faults, args), watchdog_s=args.watchdog_ms / 1000.0)
     kind, address = _link(args)
     if args.framing is not None:
         if kind.carrier is not BYTES:

@@ -17,7 +17,7 @@ import numpy as np
 from wire import Heartbeat, Message, Nak, Samples
 
 from .faults import FaultConfig, FaultInjector
-from .firmware import Firmware
+from .firmware import WATCHDOG_S, Firmware
 from .transports.base import Link, LinkClosed, Transport
 from .wire import Wire
 
@@ -37,6 +37,8 @@ class EmulatorConfig:
     batch_s: float = 0.005
     """Span of one SAMPLES message; in real time also the pacing period."""
     faults: FaultConfig = field(default_factory=FaultConfig)
+    watchdog_s: float = WATCHDOG_S
+    """The firmware's watchdog (the rig's 0.5 s unless a test that is not about it wants room)."""
 
 
 @dataclass
@@ -68,7 +70,7 @@ class Emulator:
         rig = scene.rig
         initial = tuple(float(r) for r in rig.disc_rates_rad_s)
         self.firmware = Firmware(info, sim.set_target_rates, initial,
-                                 (0.0, 0.0, 0.0) if rig.start_from_rest else initial)
+                                 (0.0, 0.0, 0.0) if rig.start_from_rest else initial, config.watchdog_s)
         seed = config.faults.seed if config.faults.seed is not None else scene.seed
         self.faults = FaultInjector(config.faults, seed)
         odr = info.odr_hz

@@ -35,13 +35,13 @@ from wire import (
 )
 
 WATCHDOG_S = 0.5
-"""With no valid host frame for this long, the discs are commanded to stop and the stream ends."""
+"""With no valid host frame for this long, the discs are commanded to stop and the stream ends
+(the rig's; an emulator may be given another, `Firmware(watchdog_s=...)`)."""
 
 AT_SPEED_TOLERANCE = 0.02
 AT_SPEED_MIN_RAD_S = 1.0
 """A disc is at speed when ||measured| - |target|| <= max(2 % of |target|, 1 rad/s)."""
 
-REASON_WATCHDOG = f"watchdog: no host frame for {WATCHDOG_S * 1000:.0f} ms"
 REASON_LINK_CLOSED = "host link closed"
 REASON_REBOOT = "rebooted"
 REASON_END_OF_SCENE = "end of scene"
@@ -62,8 +62,10 @@ class Firmware:
     firmware knows which row of the Simulator's output is next (`sample_index`) and numbers
     rows from the current boot."""
 
-    def __init__(self, info: RigInfo, set_target_rates, initial_target_rates_rad_s, initial_disc_rates_rad_s) -> None:
+    def __init__(self, info: RigInfo, set_target_rates, initial_target_rates_rad_s, initial_disc_rates_rad_s,
+                 watchdog_s: float = WATCHDOG_S) -> None:
         self.info = info
+        self.watchdog_s = watchdog_s
         self._set_target_rates = set_target_rates
         self.target_rates_rad_s = np.array(initial_target_rates_rad_s, dtype=np.float64)
         self.measured_rad_s = np.array(initial_disc_rates_rad_s, dtype=np.float64)
@@ -166,7 +168,7 @@ class Firmware:
 
     def watchdog_deadline(self) -> float | None:
         """When the watchdog trips if no valid host frame arrives before; None while disarmed."""
-        return self._last_host_s + WATCHDOG_S if self.watchdog_armed else None
+        return self._last_host_s + self.watchdog_s if self.watchdog_armed else None
 
     def check_watchdog(self, now_s: float) -> bool:
         """Trip the watchdog if its deadline has passed: discs commanded to stop, stream off,
@@ -175,7 +177,7 @@ class Firmware:
         if deadline is None or now_s < deadline:
             return False
         self._last_host_s = None
-        self._safe_stop(REASON_WATCHDOG)
+        self._safe_stop(f"watchdog: no host frame for {self.watchdog_s * 1000:.0f} ms")
         self.fault_flags |= Fault.WATCHDOG
         return True
 

@@ -109,7 +109,11 @@ class RawSerial(_Peer):
         self.port.write(data)
 
     def _poll(self) -> None:
-        self._pending += self.decoder.feed(self.port.read(max(4096, self.port.in_waiting)))
+        try:
+            waiting = self.port.in_waiting
+        except OSError as exc:  # the ioctl on a pty the rig closed: pyserial does not wrap it
+            raise serial.SerialException(f"in_waiting: {exc}") from exc
+        self._pending += self.decoder.feed(self.port.read(max(4096, waiting)))
 
     def close(self) -> None:
         self.port.close()

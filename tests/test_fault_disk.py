@@ -41,7 +41,8 @@ def file_size_limit(limit_bytes: int):
 def test_a_full_disk_stops_the_session_cleanly_and_keeps_the_file(tmp_path):
     scene = fault_scene(tmp_path / "scene.toml", ODR_HZ)
     out = tmp_path / "run.h5"
-    mock = RigMockProcess(scene, ["--pty", "--fast"], tmp_path / "mock.json")
+    # not about the watchdog: room for a host that a busy machine holds up
+    mock = RigMockProcess(scene, ["--pty", "--fast", "--watchdog-ms", "5000"], tmp_path / "mock.json")
     try:
         acq = subprocess.run(rig_command("acquire", "--port", mock.url, "--speed", str(RATE_RAD_S), "-o", str(out),
                                          "--duration", "600", "--quiet", "--method", "none"),

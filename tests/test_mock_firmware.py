@@ -97,6 +97,15 @@ def test_watchdog_trips_exactly_500_ms_after_the_last_host_frame():
     assert fw.watchdog_deadline() is None  # disarmed: it trips once
 
 
+def test_an_emulator_given_a_longer_watchdog_trips_only_after_it():
+    cmds = Commands()
+    fw = Firmware(INFO, cmds, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), watchdog_s=5.0)
+    send(fw, Hello(), 0.0)
+    send(fw, SetSpeed((100.0, 100.0, 100.0)), 1.0)
+    assert not fw.check_watchdog(1.0 + 10 * WATCHDOG_S - 1e-6)
+    assert fw.check_watchdog(6.0) and fw.status().reason == "watchdog: no host frame for 5000 ms"
+
+
 def test_watchdog_is_disarmed_while_discs_are_stopped_and_not_streaming():
     fw, _ = make()
     send(fw, Hello(), 0.0)

@@ -32,6 +32,9 @@ BROWSER_TEST_TIMEOUT_S = 1200
 PAGE_TIMEOUT_MS = 180_000
 """Guard against a hang only: every wait below ends on an event (text on the page, a status line)."""
 SAMPLES_RE = re.compile(r"(\d+) samples")
+ROOMY_WATCHDOG = ("--watchdog-ms", "5000")
+"""A browser and a session in real time on a busy machine: the rig's 500 ms watchdog is not what
+these tests are about (tests/test_fault_stall.py is)."""
 
 
 class ViewProcess:
@@ -196,7 +199,7 @@ def test_page_renders_a_log_for_two_browsers_at_once(sim_log, tmp_path):
 def test_page_follows_rig_acquire_and_a_closed_browser_leaves_the_session_untouched(tmp_path):
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
     out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
+    with rig_mock(scene, tmp_path, "pty", *ROOMY_WATCHDOG, fast=False) as mock:
         acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "--method", "demod",
                               "-o", str(out), "--view", "--view-port", "0"])
         try:
@@ -243,7 +246,7 @@ def test_the_sessions_page_ends_with_the_session_however_it_ends(tmp_path):
     """`rig acquire --view` killed outright (SIGKILL: no clean-up of its own runs) takes its page
     process with it: a page never outlives its session."""
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
-    with rig_mock(scene, tmp_path, "pty") as mock:
+    with rig_mock(scene, tmp_path, "pty", *ROOMY_WATCHDOG) as mock:
         acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "-o", str(tmp_path / "r.h5"),
                               "--view", "--view-port", "0"])
         try:
@@ -262,7 +265,7 @@ def test_a_page_that_dies_is_started_again_and_the_session_records_on(tmp_path):
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0))
     out = tmp_path / "r.h5"
     ended = re.escape(f"the live page ended during the session (killed by signal {int(signal.SIGKILL)}: no message)")
-    with rig_mock(scene, tmp_path, "pty", fast=False) as mock:
+    with rig_mock(scene, tmp_path, "pty", *ROOMY_WATCHDOG, fast=False) as mock:
         acq = AcquireProcess(["--port", mock.url, "--speed", "100", "--duration", "600", "--method", "none",
                               "-o", str(out), "--view", "--view-port", "0"])
         try:
@@ -352,7 +355,7 @@ def test_feed_follows_a_log_from_before_it_exists_until_its_writer_closes_it(sim
 def test_feed_of_a_log_with_live_estimates(tmp_path):
     scene = write_scene(tmp_path / "scene.toml", scene_table(odr_hz=1000.0, duration_s=3.0))
     out = tmp_path / "run.h5"
-    with rig_mock(scene, tmp_path, "pty") as mock:
+    with rig_mock(scene, tmp_path, "pty", *ROOMY_WATCHDOG) as mock:
         assert main(["acquire", "--port", mock.url, "--speed", "100", "--duration", "1.5", "--method", "demod",
                      "-o", str(out), "--quiet"]) == 0
         mock.stop()
