@@ -15,7 +15,7 @@ import tempfile
 import threading
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Callable, Iterator
 from urllib.parse import urlsplit
 
 import daq.logfiles
@@ -31,16 +31,29 @@ RESTART_DELAY_S = 1.0
 """Wait before starting a page again, so that a page that cannot run does not spin."""
 
 
-def _end_with_parent() -> None:
-    """In the child, before exec: a lower CPU priority than the session's (serving browsers yields
-    to recording), and on Linux a SIGTERM when the thread that started it ends, however the
-    session ends (a SIGKILL included), so a page never outlives its session."""
-    os.nice(VIEWER_NICENESS)
+def _find_prctl() -> Callable[[int, int], int] | None:
+    """libc's prctl, looked up here in the parent: a child between fork and exec must not search
+    for libraries (that may run other programs) while the session's threads hold locks."""
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
     except (OSError, AttributeError):
-        pass  # not Linux: the page ends with the session's normal exits only
+        return None  # not Linux: the page ends with the session's normal exits only
+
+
+_PRCTL = _find_prctl()
+
+
+def _end_with(parent_pid: int) -> Callable[[], None]:
+    """preexec_fn: in the child, before exec, a lower CPU priority than the session's (serving
+    browsers yields to recording), and on Linux a SIGTERM when the thread that started it ends,
+    however the session ends (a SIGKILL included), so a page never outlives its session."""
+    def apply() -> None:
+        os.nice(VIEWER_NICENESS)
+        if _PRCTL is not None:
+            _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
+            if os.getppid() != parent_pid:  # the session died before the signal was set up
+                os._exit(0)
+    return apply
 
 
 def _ended_how(rc: int) -> str:
@@ -48,7 +61,7 @@ def _ended_how(rc: int) -> str:
 
 
 class _PageProcess:
-    """One `rig view --follow` process; `url` is its first stdout line ("" if it printed none)."""
+    """One `rig view --follow` process; `read_url()` is its first stdout line ("" if none)."""
 
     def __init__(self, path: Path, host: str, port: int) -> None:
         self.err: IO[str] = tempfile.TemporaryFile(mode="w+")
@@ -57,26 +70,19 @@ class _PageProcess:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "view", str(path), "--follow", "--port", str(port), "--host", host],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self.err, text=True, env=env,
-            preexec_fn=_end_with_parent)
+            preexec_fn=_end_with(os.getpid()))
+        self.url = ""
+
+    def read_url(self) -> str:
         assert self.proc.stdout is not None
         self.url = self.proc.stdout.readline().strip()
+        return self.url
 
     def last_error_line(self) -> str:
         """The page's last stderr line after its own 'serving' line (a traceback's last line is its error)."""
         self.err.seek(0)
         lines = [line for line in self.err.read().strip().splitlines() if not line.startswith("rig view: serving ")]
         return lines[-1] if lines else "no message"
-
-    def end(self) -> None:
-        """Terminate (kill if it lingers), wait, and release the pipes."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.release()
 
     def release(self) -> None:
         if self.proc.stdout is not None:
@@ -85,82 +91,115 @@ class _PageProcess:
 
 
 class LivePage:
-    """The session's page on `path`; `url` is where it serves, through restarts too."""
+    """The session's page on `path`; `url` is where it serves, through restarts too. One thread
+    (the supervisor) starts, waits for, reports and releases every page process; `stop()` only
+    signals the current one and waits for that thread."""
 
-    def __init__(self, path: Path, host: str, port: int, *, say=None) -> None:
+    def __init__(self, path: Path, host: str, port: int, *, say: Callable[[str], None] | None = None) -> None:
         self._path, self._host = path, host
         self._say = say or (lambda line: print(f"rig acquire: {line}", file=sys.stderr, flush=True))
         self._stopping = threading.Event()
         self._lock = threading.Lock()
+        self._current: _PageProcess | None = None
+        """The running page process, for stop() to signal; set and cleared under the lock."""
         self.ended: list[str] = []
         """How each page process that ended during the session ended, in order."""
-        self._current: _PageProcess | None = None
-        self._thread = threading.Thread(target=self._supervise, args=(port,), name="live-page", daemon=True)
+        self._first: tuple[str, str] | None = None
         self._started = threading.Event()
-        self._thread.start()  # the page is started on that thread: its end-with-parent signal follows it
+        self._thread = threading.Thread(target=self._supervise, args=(port,), name="live-page", daemon=True)
+        self._thread.start()  # pages are started on that thread: their end-with-parent signal follows it
         self._started.wait()
-        first = self._current
-        if first is None:
-            why = self.ended[-1] if self.ended else "no message"
+        assert self._first is not None
+        url, why = self._first
+        if not url:
             self._thread.join()
             raise UserError(f"--view: the live page did not start ({why})")
-        self.url: str = first.url
+        self.url: str = url
 
-    def _start(self, port: int) -> _PageProcess | None:
-        page = _PageProcess(self._path, self._host, port)
-        if page.url:
+    def _launch(self, port: int) -> _PageProcess | None:
+        """Start a page and wait for its URL (None if stopping, or if it printed none: its reason is
+        then the last of `ended`)."""
+        with self._lock:
+            if self._stopping.is_set():
+                return None
+            page = self._current = _PageProcess(self._path, self._host, port)
+        if page.read_url():
             return page
         page.proc.wait()
+        with self._lock:
+            self._current = None
         self.ended.append(page.last_error_line())
         page.release()
         return None
 
     def _supervise(self, port: int) -> None:
-        """Start the page, and start it again (same address) each time it ends before the session."""
+        page = None
         try:
-            self._current = self._start(port)
+            page = self._launch(port)
+            self._first = (page.url if page else "", self.ended[-1] if self.ended else "no message")
+        except BaseException as exc:
+            self._first = ("", str(exc))
+            raise
         finally:
             self._started.set()
-        if self._current is None:
+        if page is None:
             return
-        port = urlsplit(self._current.url).port or port
+        try:
+            self._watch(page, urlsplit(page.url).port or port)
+        except Exception as exc:  # never leave a page running unwatched
+            self._say(f"the live page's supervision failed ({exc}); recording goes on without it")
+            self._end_current()
+
+    def _watch(self, page: _PageProcess, port: int) -> None:
+        """Wait for each page to end; report how, and start the next (MAX_RESTARTS at most)."""
         restarts = 0
         while True:
-            page = self._current
             rc = page.proc.wait()
-            if self._stopping.is_set():
-                return
+            with self._lock:
+                self._current = None
+                stopped = self._stopping.is_set()
             how = f"{_ended_how(rc)}: {page.last_error_line()}"
             page.release()
+            if stopped and rc in (0, -signal.SIGTERM, -signal.SIGKILL):
+                return  # ended by stop() (a page exits 0 on SIGTERM)
             self.ended.append(how)
-            if restarts == MAX_RESTARTS or self._stopping.wait(RESTART_DELAY_S):
-                with self._lock:
-                    self._current = None
-                if restarts == MAX_RESTARTS:
-                    self._say(f"the live page ended during the session ({how}); not started again "
-                              f"({MAX_RESTARTS} restarts already): recording goes on without it")
+            if stopped:
+                self._say(f"the live page ended during the session ({how})")
+                return
+            if restarts == MAX_RESTARTS:
+                self._say(f"the live page ended during the session ({how}); not started again "
+                          f"({MAX_RESTARTS} restarts already): recording goes on without it")
+                return
+            if self._stopping.wait(RESTART_DELAY_S):
+                self._say(f"the live page ended during the session ({how})")
                 return
             restarts += 1
-            with self._lock:
-                if self._stopping.is_set():
-                    self._current = None
-                    return
-                self._current = self._start(port)
-            if self._current is None:
-                self._say(f"the live page ended during the session ({how}) and could not be started again "
-                          f"({self.ended[-1]}): recording goes on without it")
+            nxt = self._launch(port)
+            if nxt is None:
+                if not self._stopping.is_set():
+                    self._say(f"the live page ended during the session ({how}) and could not be started "
+                              f"again ({self.ended[-1]}): recording goes on without it")
                 return
-            self._say(f"the live page ended during the session ({how}); started again at {self._current.url}")
+            page = nxt
+            self._say(f"the live page ended during the session ({how}); started again at {page.url}")
 
-    def stop(self) -> None:
-        """End the page (and its supervision)."""
-        self._stopping.set()
+    def _end_current(self) -> None:
+        """Terminate the current page process (kill it if it lingers); its supervisor reaps it."""
         with self._lock:
             page = self._current
-            self._current = None
-        if page is not None:
-            page.end()
-        self._thread.join()
+        if page is None or page.proc.poll() is not None:
+            return
+        page.proc.terminate()
+        try:
+            page.proc.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            page.proc.kill()
+
+    def stop(self) -> None:
+        """End the page and its supervision."""
+        self._stopping.set()
+        self._end_current()
+        self._thread.join(STOP_TIMEOUT_S + RESTART_DELAY_S + 5.0)
 
     @classmethod
     @contextmanager
