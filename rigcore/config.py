@@ -180,7 +180,10 @@ def _scalar(typ, v: Any, text: bool) -> Any:
             return int(v)
     elif typ is float:
         if isinstance(v, (int, float)) and not isinstance(v, bool):
-            return float(v)
+            try:
+                return float(v)
+            except OverflowError:
+                raise _Mismatch(f"expected a number, got an integer of {len(str(abs(v)))} digits") from None
         if text and isinstance(v, str):
             try:
                 return float(v)
@@ -245,17 +248,25 @@ def _numbers_in(v: Any):
             yield from _numbers_in(x)
 
 
+def _shown_number(x: int | float) -> str:
+    """x as %g, or its digit count for an integer too large for a float (TOML allows any)."""
+    try:
+        return f"{x:g}"
+    except OverflowError:
+        return f"an integer of {len(str(abs(x)))} digits"
+
+
 def check_bounds(b: Bounds, v: Any) -> Any:
     """`v` if it satisfies `b` (or what `b.check` makes of it); ValueError saying what is wrong."""
     if v is None:
         return v
     for x in _numbers_in(v):
-        if not math.isfinite(x):
+        if isinstance(x, float) and not math.isfinite(x):
             if b.finite:
                 raise ValueError(" ".join(filter(None, ("expected a finite number", b.describe()))) + f", got {x}")
             continue
         if b.violated(x):
-            raise ValueError(f"must be {b.describe()}, got {x:g}")
+            raise ValueError(f"must be {b.describe()}, got {_shown_number(x)}")
     if b.choices is not None and isinstance(v, (str, int)) and not isinstance(v, bool) and v not in b.choices:
         raise ValueError(f"must be one of {', '.join(map(str, b.choices))}, got {show(v)}")
     return b.check(v) if b.check is not None else v

@@ -169,6 +169,7 @@ def test_a_file_written_before_the_rename_of_its_dwell_rates_still_reads(calibra
     (lambda d: d["disc"]["z"].update(radius_m="5 mm"), "[disc.z] radius_m: expected a number, got \"5 mm\""),
     (lambda d: d["disc"]["x"].update(radius_sigma_m=-1.0), "[disc.x] radius_sigma_m: must be >= 0"),
     (lambda d: d["fit"].update(colour="red"), "[fit] colour: unknown key"),
+    (lambda d: d["fit"].update(reduced_chi2=float("inf")), "[fit] reduced_chi2: expected a finite number or nan"),
     (lambda d: d.update(serial_number=7), "serial_number: expected a string, got 7"),
 ])
 def test_bad_calibration_files_name_the_file_and_key(calibrated, tmp_path, edit, needle):

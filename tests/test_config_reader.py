@@ -53,6 +53,13 @@ def error_of(data: dict, **kw) -> str:
     return msg
 
 
+def test_an_integer_too_large_for_a_float_is_a_one_line_error():
+    """TOML integers have no size limit: one beyond a float's range is refused, not a traceback."""
+    huge = 10 ** 400
+    assert "rate_hz: expected a number, got an integer of 401 digits" in error_of({"rate_hz": huge})
+    assert "count: must be >= 1, got an integer of 401 digits" in error_of({"rate_hz": 1, "count": -huge})
+
+
 def test_a_table_reads_into_typed_values():
     e = read_config(Example, {"rate_hz": 5, "point_m": 2, "steps": [1, 2.5], "inner": {"gain": 3}}, HERE)
     assert e == Example(rate_hz=5.0, point_m=(2.0, 2.0, 2.0), steps=(1.0, 2.5), inner=Inner(3.0))

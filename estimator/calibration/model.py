@@ -43,6 +43,13 @@ class DiscCalibration:
         return 1.0 + self.scale_error
 
 
+def _nan_or_finite(v: float) -> float:
+    """A statistic that is NaN where it could not be computed, else finite (never infinite)."""
+    if math.isinf(v):
+        raise ValueError(f"expected a finite number or nan, got {v}")
+    return v
+
+
 @dataclass(frozen=True)
 class FitSummary:
     """How the calibration was obtained, for the record (file and log)."""
@@ -54,8 +61,9 @@ class FitSummary:
     """Distinct signed dwell rates found in the data (rounded), all poses."""
     dwells: int = setting(ge=0)
     samples: int = setting(ge=0)
-    reduced_chi2: float = setting(finite=False)
-    """Largest per-disc reduced chi-square of the window consistency test (1 for a stationary rig)."""
+    reduced_chi2: float = setting(finite=False, check=_nan_or_finite)
+    """Largest per-disc reduced chi-square of the window consistency test (1 for a stationary rig;
+    NaN where no window could be tested)."""
     body_rate_rad_s: tuple[float, float, float] = setting()
     """Body rate about each disc axis seen by the DC level's odd-in-w term (0 at rest)."""
     attitudes_deg: tuple[tuple[float, float], ...] = setting()
