@@ -27,7 +27,8 @@ class FakeRig:
     `plan` says what goes wrong: 'refuse_once' (the first SET_SPEED finds the watchdog tripped),
     ('watchdog', rows) / ('lost', rows) (after that many rows), ('slow', rate) (discs stuck),
     ('overrun', rows) (that many rows skipped after each batch, TX_OVERRUN reported once, and
-    the decoder's counters show 3 CRC errors). Its events are typed as a driver's: a watchdog
+    the decoder's counters show 3 CRC errors), ('gap_then_end', rows) (a gap, then the stream
+    ends before another batch). Its events are typed as a driver's: a watchdog
     stop, and a gap just before the batch after it."""
 
     def __init__(self, plan=None, first_seq: int = 0) -> None:
@@ -64,6 +65,11 @@ class FakeRig:
         sent = 0
         while self._streaming:
             kind, limit = self.plan if isinstance(self.plan, tuple) else (None, None)
+            if kind == "gap_then_end" and sent >= limit:  # the stream ends before the batch after a gap
+                last = self._seq - 1
+                self._events.append(RigEvent(0.0, EventKind.GAP, "lost 7 rows",
+                                             SeqJump(last, last / ODR_HZ, self._seq + 7, (self._seq + 7) / ODR_HZ)))
+                return
             if kind in ("watchdog", "lost") and sent >= limit:
                 if kind == "lost":
                     raise LinkError("fake: link lost")
@@ -126,6 +132,16 @@ def test_a_watchdog_stop_before_the_stream_is_cleared_by_identifying_again(tmp_p
     assert rig.identified == 2 and rig.commands == [SPEEDS] and rig.closed
     with LogReader(out) as log:
         assert log.complete and log.n_samples >= ODR_HZ
+
+
+def test_a_gap_with_no_batch_after_it_is_still_logged(tmp_path, monkeypatch):
+    """The driver's gap comes with the batch after it; a stream that ends between the two still
+    leaves the gap in the log (as the driver's event)."""
+    outcome, out, _ = _run(tmp_path, monkeypatch, [FakeRig(("gap_then_end", 300))])
+    assert outcome.status == "rig_fault"
+    with LogReader(out) as log:
+        gaps = [e for e in log.events() if e["kind"] == "gap"]
+        assert log.n_samples == 300 and len(gaps) == 1 and gaps[0]["message"] == "lost 7 rows", gaps
 
 
 def test_a_watchdog_stop_mid_run_ends_it_without_reconnection(tmp_path, monkeypatch):

@@ -319,7 +319,7 @@ class Session:
         ending: tuple[str, str] | None = None
         try:
             for batch in rig.batches():
-                self._take(batch, self._driver_events(rig))
+                self._take(batch, self._driver_events(rig, batch_follows=True))
                 if ending is None:
                     ending = self._control(rig)
                     if ending is not None:
@@ -399,12 +399,13 @@ class Session:
                 f"(at {rates} rad/s); discs stopped, {s.output} not written")
         return None
 
-    def _driver_events(self, rig: Rig) -> list[RigEvent]:
-        """The driver's new events, each logged once: a gap or reboot by the book (`_take`, with
-        the batch after it), the rest here as the driver's."""
+    def _driver_events(self, rig: Rig, batch_follows: bool = False) -> list[RigEvent]:
+        """The driver's new events, each logged once: a gap or reboot by the book when the batch
+        after it follows (`_take`), the rest here as the driver's (a gap or reboot too, when no
+        batch follows it: the stream ended between the two)."""
         events = rig.take_events()
         for e in events:
-            if e.jump is not None:
+            if e.jump is not None and batch_follows:
                 continue
             if e.kind == EventKind.WATCHDOG:
                 self._watchdog_stopped = True

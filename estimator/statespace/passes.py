@@ -78,7 +78,7 @@ def forward(t, gram, proj, syy, count, w, wdot, rest, h, radius, centre, var, ta
                     for b in range(NX):
                         p[a, b] = p0[a, b]
                 measurement(xl, d, radius, centre, w[k, d], wdot[k, d], h, inv_tau_om, quadratic, beta, jac)
-                scale = nis / (typical * n_d)
+                scale = max(1.0, nis / (typical * n_d))  # never more weight than the block had
                 update_disc(x, p, gram[k, d], proj[k, d], syy[k, d], count[k, d], var[d] * scale, beta, jac,
                             xl, use_lin, wu, ws, wa, wz)
             out_nis[k, d] = nis
